@@ -1,0 +1,349 @@
+"""Configuration: TOML files → frozen dataclasses, with errors that name file, key and type.
+
+Two kinds of file live in ``config/``:
+
+* ``config/default.toml``: planner, threat and link parameters (:class:`Config`). A user file
+  given with ``--config`` overrides it key by key (sections are merged, keys replaced).
+* ``config/vehicles/<name>.toml``: a vehicle profile (:class:`VehicleProfile`).
+
+Every value object validates itself in ``__post_init__``; the loader checks that each key is
+known and of the declared type (an ``int`` is accepted where a ``float`` is declared), so an
+unknown key or a wrong type fails with ``FILE: [section] key: expected float, got str``.
+
+This module sits below every layer (it imports nothing of the package but ``errors``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin
+
+from gdgaco_mav.errors import ConfigError
+
+#: Where the shipped configuration lives (``GDGACO_CONFIG_DIR`` overrides it).
+CONFIG_DIR = Path(os.environ.get("GDGACO_CONFIG_DIR", Path(__file__).resolve().parents[1] / "config"))
+
+_VALUE = dict(frozen=True, slots=True, kw_only=True)
+
+
+def _check(cond: bool, what: str) -> None:
+    if not cond:
+        raise ValueError(what)
+
+
+# --- vehicle profile --------------------------------------------------------------------
+@dataclass(**_VALUE)
+class VehicleParams:
+    """What the vehicle is and how it moves (SI units)."""
+
+    name: str
+    kind: Literal["ground", "air"]
+    mav_type: int  #: MAV_TYPE (10 = GROUND_ROVER, 2 = QUADROTOR)
+    cruise_speed_m_s: float
+    max_speed_m_s: float
+    mass_kg: float
+    radius_m: float  #: body radius used for separations
+    clearance_m: float  #: extra safety margin kept from every obstacle
+    min_slope_deg: float  #: lower edge of the slope band (§3.3.1 "surpassing")
+    max_slope_deg: float  #: upper edge of the slope band; outside it is "searching" (obstacle)
+
+    def __post_init__(self) -> None:
+        _check(self.kind in ("ground", "air"), "kind: expected 'ground' or 'air'")
+        _check(self.cruise_speed_m_s > 0, "cruise_speed_m_s: must be > 0")
+        _check(self.max_speed_m_s >= self.cruise_speed_m_s, "max_speed_m_s: must be >= cruise_speed_m_s")
+        _check(self.mass_kg > 0, "mass_kg: must be > 0")
+        _check(self.radius_m >= 0 and self.clearance_m >= 0, "radius_m/clearance_m: must be >= 0")
+        _check(0 <= self.min_slope_deg < self.max_slope_deg <= 90,
+               "min_slope_deg/max_slope_deg: need 0 <= min < max <= 90")
+
+
+@dataclass(**_VALUE)
+class AirParams:
+    """Altitude layers for aerial vehicles (heights above ground level, metres)."""
+
+    min_agl_m: float  #: minimum clearance above terrain along every segment
+    cruise_agl_m: float
+    max_agl_m: float
+    layers: int  #: number of altitude layers between min and max AGL
+    climb_rate_m_s: float
+    descent_rate_m_s: float
+    hover_speed_m_s: float
+    end_action: Literal["land", "rtl"]
+
+    def __post_init__(self) -> None:
+        _check(0 < self.min_agl_m <= self.cruise_agl_m <= self.max_agl_m,
+               "min_agl_m <= cruise_agl_m <= max_agl_m and min_agl_m > 0 required")
+        _check(self.layers >= 1, "layers: must be >= 1")
+        _check(self.climb_rate_m_s > 0 and self.descent_rate_m_s > 0, "climb/descent rates must be > 0")
+        _check(self.end_action in ("land", "rtl"), "end_action: expected 'land' or 'rtl'")
+
+
+@dataclass(**_VALUE)
+class GroundEnergyParams:
+    """Sadrpour's linear power model, eq. 5-8: P = (W sinγ + f W cosγ + m a + C) v + b."""
+
+    rolling_resistance: float  #: f, dimensionless
+    internal_resistance_n: float  #: C, newtons
+    onboard_power_w: float  #: b, watts
+    regen_fraction: float = 0.0  #: share of negative traction power recovered (0 = none)
+
+    def __post_init__(self) -> None:
+        _check(self.rolling_resistance >= 0, "rolling_resistance: must be >= 0")
+        _check(self.onboard_power_w >= 0, "onboard_power_w: must be >= 0")
+        _check(0 <= self.regen_fraction <= 1, "regen_fraction: must be in [0, 1]")
+
+
+@dataclass(**_VALUE)
+class MultirotorEnergyParams:
+    """Hover + climb + forward-flight power: P = P_hover + m g v_z / η + ½ ρ CdA v³ + b."""
+
+    hover_power_w: float
+    climb_efficiency: float  #: η in (0, 1]
+    drag_area_m2: float  #: Cd·A, m²
+    air_density_kg_m3: float
+    onboard_power_w: float
+    descent_recovery: float = 0.0  #: share of potential energy recovered descending
+
+    def __post_init__(self) -> None:
+        _check(self.hover_power_w > 0, "hover_power_w: must be > 0")
+        _check(0 < self.climb_efficiency <= 1, "climb_efficiency: must be in (0, 1]")
+        _check(self.drag_area_m2 >= 0 and self.air_density_kg_m3 > 0, "drag_area_m2/air_density_kg_m3 invalid")
+        _check(0 <= self.descent_recovery <= 1, "descent_recovery: must be in [0, 1]")
+
+
+@dataclass(**_VALUE)
+class VehicleProfile:
+    """A whole vehicle profile file."""
+
+    vehicle: VehicleParams
+    ground_energy: GroundEnergyParams | None = None
+    multirotor_energy: MultirotorEnergyParams | None = None
+    air: AirParams | None = None
+    source: str = ""  #: the file it was read from
+
+    def __post_init__(self) -> None:
+        if self.vehicle.kind == "air":
+            _check(self.air is not None, "[air]: required for kind = 'air'")
+            _check(self.multirotor_energy is not None, "[multirotor_energy]: required for kind = 'air'")
+        else:
+            _check(self.ground_energy is not None, "[ground_energy]: required for kind = 'ground'")
+
+    @property
+    def name(self) -> str:
+        return self.vehicle.name
+
+    @property
+    def is_air(self) -> bool:
+        return self.vehicle.kind == "air"
+
+
+# --- planner, threat, link --------------------------------------------------------------
+@dataclass(**_VALUE)
+class PlannerParams:
+    """GDGACO parameters (Table 4 of the paper where it gives them; ρ = 0.5 from §4.3)."""
+
+    mode: Literal["default", "paper"] = "default"
+    ants: int = 20
+    iterations: int = 100
+    alpha: float = 1.0
+    beta: float = 2.0
+    rho: float = 0.5
+    gain_lambda: float = 0.5  #: λ of eq. 19/21, in (0, 1]
+    tau0: float = 0.1
+    g1: float = 0.5  #: weight of obstacle avoidance in eq. 13
+    g2: float = 0.5  #: weight of target seeking in eq. 13
+    stall_iterations: int = 20  #: stop after K iterations without improvement
+    time_budget_s: float = 5.0
+    energy_weight: float = 0.5  #: share of energy (vs length) in the edge cost, 0..1
+
+    def __post_init__(self) -> None:
+        _check(self.mode in ("default", "paper"), "mode: expected 'default' or 'paper'")
+        _check(self.ants >= 1, "ants: must be >= 1")
+        _check(self.iterations >= 1, "iterations: must be >= 1")
+        _check(0 < self.rho < 1, "rho: must be in (0, 1)")
+        _check(0 < self.gain_lambda <= 1, "gain_lambda: must be in (0, 1]")
+        _check(self.tau0 > 0, "tau0: must be > 0")
+        _check(self.g1 >= 0 and self.g2 >= 0, "g1/g2: must be >= 0")
+        _check(self.stall_iterations >= 1, "stall_iterations: must be >= 1")
+        _check(self.time_budget_s > 0, "time_budget_s: must be > 0")
+        _check(0 <= self.energy_weight <= 1, "energy_weight: must be in [0, 1]")
+
+
+@dataclass(**_VALUE)
+class ThreatParams:
+    """Threat assessment (eq. 12) and traffic-table settings."""
+
+    dt_s: float = 1.0  #: Δt of eq. 12
+    cid_threshold: float = 30.0  #: a track is a threat below this C_Id (and on a conflicting route)
+    hold_s: float = 5.0  #: a threat level falls only after this long below its trigger
+    track_expiry_s: float = 10.0
+    max_plausible_speed_m_s: float = 350.0
+    sensing_range_m: float = 2000.0
+
+    def __post_init__(self) -> None:
+        _check(self.dt_s > 0 and self.cid_threshold > 0, "dt_s/cid_threshold: must be > 0")
+        _check(self.hold_s >= 0 and self.track_expiry_s > 0, "hold_s/track_expiry_s invalid")
+
+
+@dataclass(**_VALUE)
+class LinkParams:
+    """MAVLink identity and mission-protocol timing (MAVLink spec defaults)."""
+
+    system_id: int = 1
+    component_id: int = 191  #: MAV_COMP_ID_ONBOARD_COMPUTER
+    target_system: int = 1
+    target_component: int = 1
+    heartbeat_hz: float = 1.0
+    transfer_timeout_s: float = 1.5
+    item_timeout_s: float = 0.25
+    retries: int = 5
+    signing_key_file: str = ""
+    require_signing: bool = False
+
+    def __post_init__(self) -> None:
+        _check(1 <= self.system_id <= 255 and 0 <= self.component_id <= 255, "system_id/component_id out of range")
+        _check(self.transfer_timeout_s > 0 and self.item_timeout_s > 0, "timeouts must be > 0")
+        _check(self.retries >= 0, "retries: must be >= 0")
+
+
+@dataclass(**_VALUE)
+class Config:
+    """``config/default.toml`` merged with an optional user file."""
+
+    planner: PlannerParams = field(default_factory=PlannerParams)
+    threat: ThreatParams = field(default_factory=ThreatParams)
+    link: LinkParams = field(default_factory=LinkParams)
+    source: str = ""
+
+
+# --- loading ----------------------------------------------------------------------------
+def _type_name(tp: Any) -> str:
+    if get_origin(tp) is Literal:
+        return " or ".join(repr(a) for a in get_args(tp))
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    """Check ``value`` against the declared type ``tp``; return it (ints widened to float)."""
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in get_args(tp) if a is not type(None)]
+        return _coerce(value, options[0], where)
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a table, got {type(value).__name__}")
+        return value  # handled by the caller
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected float, got {type(value).__name__}")
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{where}: expected a finite float, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected int, got {type(value).__name__}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected bool, got {type(value).__name__}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected str, got {type(value).__name__}")
+        return value
+    raise TypeError(f"unsupported config type {tp!r}")  # a bug in this module, not user input
+
+
+def build(cls: type, table: dict[str, Any], where: str) -> Any:
+    """Build the frozen dataclass ``cls`` from a TOML table, validating keys and types.
+
+    ``where`` prefixes every error (``"config/x.toml: [planner]"``).
+    """
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    kwargs: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise ConfigError(f"{where} {key}: unknown key (known: {', '.join(sorted(fields))})")
+        tp = hints[key]
+        inner = [a for a in get_args(tp) if a is not type(None)] if get_origin(tp) in (typing.Union, types.UnionType) else [tp]
+        if dataclasses.is_dataclass(inner[0]):
+            _coerce(value, inner[0], f"{where} [{key}]")
+            kwargs[key] = build(inner[0], value, f"{where.split(':')[0]}: [{key}]")
+        else:
+            kwargs[key] = _coerce(value, tp, f"{where} {key}")
+    missing = [n for n, f in fields.items() if n not in kwargs
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise ConfigError(f"{where} {missing[0]}: missing required key (expected {_type_name(hints[missing[0]])})")
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise ConfigError(f"{where} {exc}") from None
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file; a missing file or a syntax error becomes a :class:`ConfigError`."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, expected a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def load_config(path: str | os.PathLike[str] | None = None) -> Config:
+    """Load ``config/default.toml``, overridden key by key by ``path`` when given."""
+    default_path = CONFIG_DIR / "default.toml"
+    table = read_toml(default_path)
+    source = str(default_path)
+    where = f"{default_path}:"
+    build(Config, table, where)  # the defaults themselves must be valid
+    if path is not None:
+        user = read_toml(Path(path))
+        build(Config, user, f"{path}:")  # report errors against the user's own file
+        table = _merge(table, user)
+        source = str(path)
+    cfg = build(Config, table, where)
+    return dataclasses.replace(cfg, source=source)
+
+
+def vehicle_names() -> list[str]:
+    """Names of the shipped vehicle profiles (``config/vehicles/*.toml``)."""
+    return sorted(p.stem for p in (CONFIG_DIR / "vehicles").glob("*.toml"))
+
+
+def load_vehicle(name_or_path: str | os.PathLike[str]) -> VehicleProfile:
+    """Load a vehicle profile by shipped name (``ugv``, ``copter``) or by path to a TOML file."""
+    text = str(name_or_path)
+    if text.endswith(".toml") or os.sep in text:
+        path = Path(text)
+    else:
+        path = CONFIG_DIR / "vehicles" / f"{text}.toml"
+        if not path.is_file():
+            raise ConfigError(f"--vehicle {text}: unknown vehicle (known: {', '.join(vehicle_names())})")
+    prof = build(VehicleProfile, read_toml(path), f"{path}:")
+    return dataclasses.replace(prof, source=str(path))
