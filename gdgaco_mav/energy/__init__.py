@@ -1,1 +1,23 @@
-"""energy layer."""
+"""energy layer: vehicle power models (eq. 5-9) and their online calibration (RLS, eq. 8)."""
+
+from gdgaco_mav.energy.models import (
+    G_M_S2,
+    ground_edge_energy_j,
+    ground_power_linear_w,
+    ground_power_w,
+    ground_traction_force_n,
+    multirotor_edge_energy_j,
+    multirotor_edge_time_s,
+    multirotor_power_w,
+)
+
+__all__ = [
+    "G_M_S2",
+    "ground_edge_energy_j",
+    "ground_power_linear_w",
+    "ground_power_w",
+    "ground_traction_force_n",
+    "multirotor_edge_energy_j",
+    "multirotor_edge_time_s",
+    "multirotor_power_w",
+]
