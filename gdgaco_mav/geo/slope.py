@@ -1,0 +1,83 @@
+"""Slope (eq. 4 of the paper) and the traversability mask of §3.3.1.
+
+* :func:`edge_slope` is eq. 4, θ(V_i, V_j) = h / pd: rise over planar run between two grid
+  points. Sign convention: **positive uphill from i to j** (θ = (h_j − h_i) / pd). The paper's
+  eq. 2 writes h = Z_i − Z_j; only the magnitude enters the band test, and the energy model
+  needs "uphill positive", so we fix the sign that way.
+* :func:`slope_deg` is the per-cell steepest slope: the largest |eq. 4| over the cell's 8
+  neighbours (planar run = resolution, or resolution·√2 on diagonals; neighbours outside the grid
+  are ignored), converted to degrees with atan. This is the slope an ant leaving the cell would
+  meet on its steepest edge, i.e. the estimator consistent with the planner's 8-connected graph.
+* :func:`traversable_mask` applies §3.3.1: cells whose slope is inside the vehicle's band
+  ``[min_slope_deg, max_slope_deg]`` are "surpassing" (traversable, True); outside it they are
+  "searching" (treated as obstacles, False). The paper writes the surpassing band with strict
+  inequalities and the searching set as θ ∉ [z, z̄]; we read both edges as traversable (closed band)
+  so a flat cell (0°) is traversable with ``min_slope_deg = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gdgaco_mav.geo.terrain import Terrain
+
+#: the 8 neighbour offsets (drow, dcol)
+NEIGHBOURS_8: tuple[tuple[int, int], ...] = (
+    (-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+
+def edge_slope(h_i_m: np.ndarray | float, h_j_m: np.ndarray | float,
+               planar_m: np.ndarray | float) -> np.ndarray:
+    """Eq. 4: rise over planar run from point i to point j (dimensionless, positive uphill i→j)."""
+    return (np.asarray(h_j_m, dtype=float) - np.asarray(h_i_m, dtype=float)) / np.asarray(planar_m, dtype=float)
+
+
+def slope_deg(terrain: Terrain | np.ndarray, resolution_m: float | None = None) -> np.ndarray:
+    """Per-cell steepest slope in degrees: max over the 8 neighbours of atan(|eq. 4|).
+
+    ``terrain`` is a :class:`Terrain` or a 2-D height array (then ``resolution_m`` is required).
+    Returns float32 of the grid's shape; a 1×1 grid has slope 0.
+    """
+    if isinstance(terrain, Terrain):
+        z = terrain.elevation_m
+        res = terrain.resolution_m
+    else:
+        z = np.asarray(terrain)
+        if resolution_m is None:
+            raise ValueError("slope_deg of a bare array needs resolution_m")
+        res = float(resolution_m)
+    if z.ndim != 2:
+        raise ValueError(f"heights must be 2-D, got shape {z.shape}")
+    zf = z.astype(np.float64, copy=False)
+    ny, nx = zf.shape
+    steepest = np.zeros((ny, nx), dtype=np.float64)
+    for dr, dc in NEIGHBOURS_8:
+        run = res * (math.sqrt(2.0) if dr and dc else 1.0)
+        # cells (r, c) whose neighbour (r+dr, c+dc) is inside the grid
+        r0, r1 = max(0, -dr), ny - max(0, dr)
+        c0, c1 = max(0, -dc), nx - max(0, dc)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        here = zf[r0:r1, c0:c1]
+        there = zf[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+        np.maximum(steepest[r0:r1, c0:c1], np.abs(there - here) / run, out=steepest[r0:r1, c0:c1])
+    return np.degrees(np.arctan(steepest)).astype(np.float32)
+
+
+def _band(vehicle) -> tuple[float, float]:
+    v = getattr(vehicle, "vehicle", vehicle)  # a VehicleProfile or its VehicleParams
+    return float(v.min_slope_deg), float(v.max_slope_deg)
+
+
+def traversable_mask(terrain_or_slope: Terrain | np.ndarray, vehicle) -> np.ndarray:
+    """§3.3.1: True where the slope lies inside the vehicle's band ("surpassing"), else False.
+
+    ``terrain_or_slope`` is a :class:`Terrain` (its :func:`slope_deg` is computed) or a slope
+    array in degrees. ``vehicle`` is a :class:`~gdgaco_mav.config.VehicleParams` (or a
+    ``VehicleProfile``, whose ``.vehicle`` is used).
+    """
+    lo, hi = _band(vehicle)
+    s = slope_deg(terrain_or_slope) if isinstance(terrain_or_slope, Terrain) else np.asarray(terrain_or_slope)
+    return (s >= lo) & (s <= hi)
