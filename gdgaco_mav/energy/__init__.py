@@ -10,8 +10,12 @@ from gdgaco_mav.energy.models import (
     multirotor_edge_time_s,
     multirotor_power_w,
 )
+from gdgaco_mav.energy.rls import GroundEnergyRLS, RecursiveLeastSquares, eq8_response_predictor
 
 __all__ = [
+    "GroundEnergyRLS",
+    "RecursiveLeastSquares",
+    "eq8_response_predictor",
     "G_M_S2",
     "ground_edge_energy_j",
     "ground_power_linear_w",
