@@ -16,7 +16,8 @@ $(STAMP): pyproject.toml constraints.txt
 
 demo: $(STAMP)
 	@mkdir -p out
-	$(BIN)/gdgaco-mav demo --out out
+	$(BIN)/gdgaco-mav terrain gdgaco_mav/data/taunus_srtm3_N50E008_crop.tif --plot out/terrain.png
+	@echo "terrain picture written to out/terrain.png"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
