@@ -271,13 +271,12 @@ def _groups(sources: Sequence[_Source]) -> list[_Group]:
     return groups
 
 
-def _native_resolution_m(group: _Group) -> float:
-    """North-south pixel size of ``group`` in metres (at the centre of its grid)."""
+def _native_resolution_m(group: _Group, frame: LocalFrame) -> float:
+    """North-south pixel size of ``group`` in metres, at the centre of the area of interest."""
     if group.crs.is_geographic:
-        cx = group.x0 + group.width * group.res_x / 2
-        cy = group.y0 - group.height * group.res_y / 2
-        lat, lon = _to_wgs84(group.crs, np.array([cx]), np.array([cy]))[::-1]
-        _, _, dist = _GEOD.inv(lon[0], lat[0] - group.res_y / 2, lon[0], lat[0] + group.res_y / 2)
+        lat, lon = frame.origin_lat_deg, frame.origin_lon_deg
+        half = group.res_y / 2
+        _, _, dist = _GEOD.inv(lon, lat - half, lon, lat + half)
         return float(dist)
     factor = group.crs.axis_info[0].unit_conversion_factor if group.crs.axis_info else 1.0
     return float(group.res_y * factor)
@@ -402,18 +401,27 @@ def _read_group_window(g: _Group, frame: LocalFrame, dst_transform: Affine, ny: 
     """Read the part of ``g`` under the local grid: (heights float32 with NaN = not covered,
     void mask, transform). ``None`` if the group does not touch the grid."""
     # Local grid outline + a coarse interior lattice → group CRS → pixel window.
-    u = np.linspace(0, nx, 17)
-    v = np.linspace(0, ny, 17)
-    uu, vv = np.meshgrid(u, v)
-    xs, ys = dst_transform * (uu.ravel(), vv.ravel())
+    uu, vv = np.meshgrid(np.linspace(0, nx, 17), np.linspace(0, ny, 17))
+    t = dst_transform
+    xs = t.a * uu.ravel() + t.b * vv.ravel() + t.c
+    ys = t.d * uu.ravel() + t.e * vv.ravel() + t.f
     tr = pyproj.Transformer.from_crs(frame.crs, g.crs, always_xy=True)
     gx, gy = tr.transform(np.asarray(xs), np.asarray(ys))
-    col0 = int(math.floor((np.min(gx) - g.x0) / g.res_x)) - _PAD_PX
-    col1 = int(math.ceil((np.max(gx) - g.x0) / g.res_x)) + _PAD_PX
-    row0 = int(math.floor((g.y0 - np.max(gy)) / g.res_y)) - _PAD_PX
-    row1 = int(math.ceil((g.y0 - np.min(gy)) / g.res_y)) + _PAD_PX
-    col0, row0 = max(col0, 0), max(row0, 0)
-    col1, row1 = min(col1, g.width), min(row1, g.height)
+    return _read_group(g, *_pixel_window(g, gx, gy, pad=_PAD_PX))
+
+
+def _pixel_window(g: _Group, gx: np.ndarray, gy: np.ndarray, *, pad: int) -> tuple[int, int, int, int]:
+    """Rows [row0, row1) × cols [col0, col1) of ``g``'s grid covering points (gx, gy) plus ``pad``."""
+    col0 = int(math.floor((np.min(gx) - g.x0) / g.res_x + 1e-9)) - pad
+    col1 = int(math.ceil((np.max(gx) - g.x0) / g.res_x - 1e-9)) + pad
+    row0 = int(math.floor((g.y0 - np.max(gy)) / g.res_y + 1e-9)) - pad
+    row1 = int(math.ceil((g.y0 - np.min(gy)) / g.res_y - 1e-9)) + pad
+    return max(row0, 0), min(row1, g.height), max(col0, 0), min(col1, g.width)
+
+
+def _read_group(g: _Group, row0: int, row1: int, col0: int, col1: int
+                ) -> tuple[np.ndarray, np.ndarray, Affine] | None:
+    """Paste the files of ``g`` into the common-grid window: (heights, voids, transform)."""
     if col0 >= col1 or row0 >= row1:
         return None
     h, w = row1 - row0, col1 - col0
@@ -434,17 +442,68 @@ def _read_group_window(g: _Group, frame: LocalFrame, dst_transform: Affine, ny: 
         bad = ~np.isfinite(data)
         if src.nodata is not None and math.isfinite(src.nodata):
             bad |= data == np.float32(src.nodata)
-        sl = (slice(r0 - row0, r1 - row0), slice(c0 - col0, c1 - col0))
-        # first valid wins: fill pixels that are still uncovered or void
-        free = np.isnan(heights[sl]) | voids[sl]
-        take_valid = free & ~bad
-        heights[sl][take_valid] = data[take_valid]
-        voids[sl][take_valid] = False
-        mark_void = np.isnan(heights[sl]) & bad
-        voids[sl][mark_void] = True
-        heights[sl][mark_void] = 0.0  # placeholder, replaced by the fill below
-    transform = g.transform * Affine.translation(col0, row0)
+        hv = heights[r0 - row0:r1 - row0, c0 - col0:c1 - col0]  # views into the window
+        vv = voids[r0 - row0:r1 - row0, c0 - col0:c1 - col0]
+        # first valid value wins: fill pixels that are still uncovered or void
+        take_valid = (np.isnan(hv) | vv) & ~bad
+        hv[take_valid] = data[take_valid]
+        vv[take_valid] = False
+        mark_void = np.isnan(hv) & bad
+        vv[mark_void] = True
+        hv[mark_void] = 0.0  # placeholder: voids are filled (or reported) by the caller
+    transform = g.transform @ Affine.translation(col0, row0)
     return heights, voids, transform
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Mosaic:
+    """Files pasted onto their common source pixel grid (no reprojection).
+
+    ``heights_m`` is float32 with NaN where no file has data; ``void_mask`` marks the voids (their
+    height is 0 unless ``filled``, then the interpolated value).
+    """
+
+    heights_m: np.ndarray
+    void_mask: np.ndarray
+    transform: Affine
+    crs: pyproj.CRS
+    filled: bool
+
+
+def read_mosaic(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence[float] | None = None,
+                fill: bool = False) -> Mosaic:
+    """Mosaic files that share one pixel grid (e.g. SRTM3 tiles) on that grid, optionally filled.
+
+    ``bounds_wgs84`` limits the window read (the pixels covering it); default the whole extent.
+    This is the first stage of :func:`load_terrain`, exposed for inspection and tests.
+    """
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    sources = [_open_source(p) for p in paths]
+    try:
+        groups = _groups(sources)
+        if len(groups) != 1:
+            raise UsageError("read_mosaic: the files do not share one pixel grid (CRS, pixel size, alignment)")
+        g = groups[0]
+        if bounds_wgs84 is None:
+            win = (0, g.height, 0, g.width)
+        else:
+            w, s, e, n = _check_bounds(bounds_wgs84)
+            pts = _outline(w, s, e, n)
+            lon = np.concatenate([v[0] for v in pts.values()])
+            lat = np.concatenate([v[1] for v in pts.values()])
+            gx, gy = pyproj.Transformer.from_crs(_WGS84, g.crs, always_xy=True).transform(lon, lat)
+            win = _pixel_window(g, np.asarray(gx), np.asarray(gy), pad=0)
+        got = _read_group(g, *win)
+        if got is None:
+            raise TerrainBoundsError(f"bounds {bounds_wgs84}: outside the tiles")
+        heights, voids, transform = got
+        if fill:
+            heights = fill_voids(heights, voids)
+        return Mosaic(heights_m=heights, void_mask=voids, transform=transform, crs=g.crs, filled=fill)
+    finally:
+        for s_ in sources:
+            s_.ds.close()
 
 
 def fill_voids(heights: np.ndarray, voids: np.ndarray) -> np.ndarray:
@@ -504,7 +563,7 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
             sources.append(_open_source(p))
         groups = _groups(sources)
         frame, (x0, y0, x1, y1), label = _area_of_interest(groups, bounds_wgs84, start_goal, margin_m)
-        native = min(_native_resolution_m(g) for g in groups)
+        native = min(_native_resolution_m(g, frame) for g in groups)
         res = float(resolution_m) if resolution_m is not None else native
         width, height = x1 - x0, y1 - y0
         nx, ny = int(math.floor(width / res + 1e-9)), int(math.floor(height / res + 1e-9))

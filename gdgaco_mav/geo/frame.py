@@ -26,7 +26,7 @@ ArrayLike = float | np.ndarray
 @functools.lru_cache(maxsize=64)
 def _transformers(lat0: float, lon0: float) -> tuple[pyproj.Transformer, pyproj.Transformer, pyproj.CRS]:
     crs = pyproj.CRS.from_proj4(
-        f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+        f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs"
     )
     fwd = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     inv = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)

@@ -1,0 +1,269 @@
+"""load_terrain / read_mosaic on real SRTM tiles, the Delft DSM, the shipped sample and synthetic files."""
+
+from __future__ import annotations
+
+import gzip
+import shutil
+import zipfile
+
+import numpy as np
+import pyproj
+import pytest
+import rasterio
+from affine import Affine
+
+from gdgaco_mav.errors import AllVoidError, GdgacoError, TerrainBoundsError, TerrainFileError, UsageError
+from gdgaco_mav.geo import load_terrain, read_mosaic
+from tests.geo._synthetic import rolling_tile, write_geotiff, write_hgt
+
+SAMPLE = "taunus_srtm3_N50E008_crop.tif"
+SRTM3_NS_M = 92.6  # 3 arc-seconds of latitude, metres (approx.)
+
+
+def _tile(shared_data, name):
+    return shared_data / "srtm3" / f"{name}.hgt"
+
+
+def _raw_hgt(path) -> np.ndarray:
+    return np.fromfile(path, dtype=">i2").reshape(1201, 1201)
+
+
+# --- real tiles -----------------------------------------------------------------------------
+def test_mosaic__n50e008_n50e009_shares_the_seam_column_once(shared_data):
+    a, b = _tile(shared_data, "N50E008"), _tile(shared_data, "N50E009")
+    m = read_mosaic([a, b])
+    assert m.heights_m.shape == (1201, 2401)  # 1201 + 1201 - 1 shared column
+    ra, rb = _raw_hgt(a), _raw_hgt(b)
+    va, vb = ra != -32768, rb != -32768
+    left, right = m.heights_m[:, :1201], m.heights_m[:, 1200:]
+    assert np.array_equal(left[va], ra[va].astype(np.float32))
+    assert np.array_equal(right[vb], rb[vb].astype(np.float32))
+    assert not np.isnan(m.heights_m).any()  # no gap
+    assert m.void_mask.sum() == (~va).sum() + (~vb).sum() - (~va[:, -1] & ~vb[:, 0]).sum()
+
+
+def test_load_terrain__mosaic_equals_one_raster_of_both_tiles(shared_data, tmp_path):
+    a, b = _tile(shared_data, "N50E008"), _tile(shared_data, "N50E009")
+    ra, rb = _raw_hgt(a), _raw_hgt(b)
+    one = np.hstack([ra, rb[:, 1:]])  # the seam column once
+    step = 1 / 1200
+    ref = write_geotiff(tmp_path / "both.tif", one, crs="EPSG:4326", nodata=-32768,
+                        transform=Affine(step, 0, 8 - step / 2, 0, -step, 51 + step / 2))
+    bounds = (8.85, 50.4, 9.15, 50.6)  # straddles lon 9
+    got = load_terrain([a, b], bounds_wgs84=bounds)
+    exp = load_terrain(ref, bounds_wgs84=bounds)
+    assert got.shape == exp.shape
+    np.testing.assert_allclose(got.elevation_m, exp.elevation_m, atol=1e-3)
+    # no step at the seam: the column-to-column change there is like everywhere else
+    x_seam = got.frame.to_local(50.5, 9.0)[0]
+    col = int((x_seam - got.x_min_m) // got.resolution_m)
+    d = np.abs(np.diff(got.elevation_m, axis=1))
+    assert d[:, col - 1:col + 1].mean() < 3 * d.mean()
+
+
+def test_load_terrain__s33e018_voids_filled_and_nothing_below_minus_50(shared_data):
+    t = load_terrain(_tile(shared_data, "S33E018"))
+    assert t.voids_filled > 0
+    assert t.void_mask is not None and int(t.void_mask.sum()) == t.voids_filled
+    assert np.isfinite(t.elevation_m).all()
+    assert t.elevation_m.min() >= -50.0
+    assert (np.abs(t.elevation_m) < 0.5).mean() > 0.1  # the sea (0) stays a valid height
+    assert t.elevation_m[t.void_mask].min() >= -50.0
+
+
+def test_load_terrain__full_srtm3_tile_at_native_ns_resolution(shared_data):
+    t = load_terrain(_tile(shared_data, "N50E008"))
+    assert t.resolution_m == pytest.approx(SRTM3_NS_M, rel=0.005)
+    w, s, e, n = t.bounds_wgs84
+    assert 7.99 < w < 8.01 and 49.99 < s < 50.01 and 8.99 < e < 9.01 and 50.99 < n < 51.01
+    assert t.shape[0] == pytest.approx(1200, abs=3)
+    assert 60 <= t.elevation_m.min() and t.elevation_m.max() <= 890
+
+
+def test_load_terrain__delft_dsm_in_its_own_crs(shared_data):
+    path = shared_data / "urban" / "tud-dsm-5m.tif"
+    t = load_terrain(path)
+    assert t.resolution_m == pytest.approx(5.0)
+    w, s, e, n = t.bounds_wgs84
+    assert 4.34 < w < e < 4.41 and 51.98 < s < n < 52.02
+    with rasterio.open(path) as ds:
+        assert ds.crs.to_epsg() == 28992
+        raw = ds.read(1)
+        tr = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:28992", always_xy=True)
+        rng = np.random.default_rng(1)
+        rows = rng.integers(0, t.shape[0], 300)
+        cols = rng.integers(0, t.shape[1], 300)
+        x, y = t.cell_center_xy(rows, cols)
+        lat, lon, _ = t.frame.to_geodetic(x, y)
+        ex, ey = tr.transform(lon, lat)
+        inv = ~ds.transform
+        sc = np.floor(inv.a * ex + inv.b * ey + inv.c).astype(int)
+        sr = np.floor(inv.d * ex + inv.e * ey + inv.f).astype(int)
+        src = raw[sr, sc]
+    assert np.median(np.abs(t.elevation_m[rows, cols] - src)) < 0.5
+    assert raw.min() - 0.01 <= t.elevation_m.min() and t.elevation_m.max() <= raw.max() + 0.01
+
+
+def test_load_terrain__geotiff_and_hgt_of_the_same_area_agree(shared_data, sample_dir):
+    bounds = (8.47, 50.06, 8.63, 50.21)
+    tif = load_terrain(sample_dir / SAMPLE, bounds_wgs84=bounds)
+    hgt = load_terrain(_tile(shared_data, "N50E008"), bounds_wgs84=bounds)
+    assert tif.shape == hgt.shape and tif.resolution_m == pytest.approx(hgt.resolution_m)
+    assert tif.x_min_m == pytest.approx(hgt.x_min_m) and tif.y_max_m == pytest.approx(hgt.y_max_m)
+    np.testing.assert_allclose(tif.elevation_m, hgt.elevation_m, atol=1e-3)
+
+
+def test_sample__equals_its_source_window(shared_data, sample_dir):
+    with rasterio.open(sample_dir / SAMPLE) as ds:
+        crop = ds.read(1)
+        assert ds.crs.to_epsg() == 4326 and ds.nodata == -32768
+    assert crop.shape == (240, 240)
+    assert np.array_equal(crop, _raw_hgt(_tile(shared_data, "N50E008"))[920:1160, 540:780])
+
+
+def test_sample__loads_without_shared_data(sample_dir):
+    t = load_terrain(sample_dir / SAMPLE)
+    assert t.voids_filled > 0
+    assert 80 < t.elevation_m.min() < 200 and 800 < t.elevation_m.max() < 890
+
+
+def test_load_terrain__zip_and_gz_read_like_plain_hgt(shared_data, tmp_path):
+    src = _tile(shared_data, "N50E009")
+    z = tmp_path / "N50E009.SRTMGL3.hgt.zip"
+    with zipfile.ZipFile(z, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(src, "N50E009.hgt")
+    g = tmp_path / "N50E009.hgt.gz"
+    with open(src, "rb") as fi, gzip.open(g, "wb", compresslevel=1) as fo:
+        shutil.copyfileobj(fi, fo)
+    bounds = (9.3, 50.3, 9.5, 50.5)
+    ref = load_terrain(src, bounds_wgs84=bounds)
+    for p in (z, g):
+        t = load_terrain(p, bounds_wgs84=bounds)
+        np.testing.assert_array_equal(t.elevation_m, ref.elevation_m)
+
+
+def test_load_terrain__start_goal_area_holds_both_with_margin(shared_data):
+    start, goal = (50.20, 8.40), (50.25, 8.55)
+    t = load_terrain(_tile(shared_data, "N50E008"), start_goal=(start, goal), margin_m=1500.0)
+    for what, (la, lo) in (("start", start), ("goal", goal)):
+        r, c = t.latlon_to_cell(la, lo, what=what)
+        x, y, _ = t.frame.to_local(la, lo)
+        assert min(x - t.x_min_m, t.x_max_m - x, y - t.y_min_m, t.y_max_m - y) >= 1500.0 - t.resolution_m
+
+
+def test_load_terrain__chosen_resolution(sample_dir):
+    t = load_terrain(sample_dir / SAMPLE, resolution_m=250.0)
+    assert t.resolution_m == 250.0
+    assert t.shape == (pytest.approx(88, abs=1), pytest.approx(56, abs=1))
+
+
+# --- synthetic: valid heights, errors ---------------------------------------------------------
+def test_load_terrain__negative_heights_and_zero_are_heights_not_voids(tmp_path):
+    z = np.full((1201, 1201), 0, dtype=np.int16)
+    z[:600] = -424  # Dead Sea shore level
+    path = write_hgt(tmp_path / "N31E035.hgt", z)
+    t = load_terrain(path, bounds_wgs84=(35.2, 31.3, 35.8, 31.7))
+    assert t.voids_filled == 0 and t.void_mask is None
+    assert t.elevation_m.min() == pytest.approx(-424.0)
+    assert t.elevation_m.max() == pytest.approx(0.0)
+
+
+def test_load_terrain__isolated_void_is_interpolated_from_neighbours(tmp_path):
+    z = np.full((1201, 1201), 500, dtype=np.int16)
+    z[590:610, 590:610] = -32768
+    t = load_terrain(write_hgt(tmp_path / "N10E010.hgt", z), bounds_wgs84=(10.4, 10.4, 10.6, 10.6))
+    assert t.voids_filled > 0
+    np.testing.assert_allclose(t.elevation_m, 500.0, atol=1e-3)
+
+
+@pytest.mark.parametrize("nbytes", [1000, 1200 * 1200 * 2, 1201 * 1201 * 2 - 2])
+def test_load_terrain__wrong_sized_hgt_names_the_file(tmp_path, nbytes):
+    p = tmp_path / "N50E008.hgt"
+    p.write_bytes(b"\0" * nbytes)
+    with pytest.raises(TerrainFileError, match=rf"N50E008\.hgt: {nbytes} bytes"):
+        load_terrain(p)
+
+
+def test_load_terrain__hgt_name_without_coordinates(tmp_path):
+    p = write_hgt(tmp_path / "tile.hgt", np.zeros((1201, 1201), np.int16))
+    with pytest.raises(TerrainFileError, match=r"tile\.hgt: .*N50E008"):
+        load_terrain(p)
+
+
+def test_load_terrain__missing_file(tmp_path):
+    with pytest.raises(TerrainFileError, match=r"nothere\.hgt: no such file"):
+        load_terrain(tmp_path / "nothere.hgt")
+
+
+def test_load_terrain__corrupt_geotiff(tmp_path, sample_dir):
+    junk = tmp_path / "junk.tif"
+    junk.write_bytes(b"II*\x00" + b"\x07" * 500)
+    with pytest.raises(TerrainFileError, match=r"junk\.tif: not a readable raster"):
+        load_terrain(junk)
+    half = tmp_path / "half.tif"
+    data = (sample_dir / SAMPLE).read_bytes()
+    half.write_bytes(data[: len(data) // 2])
+    with pytest.raises(TerrainFileError, match=r"half\.tif"):
+        load_terrain(half)
+
+
+def test_load_terrain__geotiff_without_crs(tmp_path):
+    p = write_geotiff(tmp_path / "nocrs.tif", np.ones((20, 20), np.float32), crs=None,
+                      transform=Affine(1, 0, 0, 0, -1, 20))
+    with pytest.raises(TerrainFileError, match=r"nocrs\.tif: not georeferenced"):
+        load_terrain(p)
+
+
+def test_load_terrain__bad_zip(tmp_path):
+    p = tmp_path / "N50E008.hgt.zip"
+    with zipfile.ZipFile(p, "w") as zf:
+        zf.writestr("readme.txt", "no tile here")
+    with pytest.raises(TerrainFileError, match=r"exactly one \.hgt"):
+        load_terrain(p)
+    q = tmp_path / "N50E009.hgt.zip"
+    q.write_bytes(b"PK but not really")
+    with pytest.raises(TerrainFileError, match="not a readable zip"):
+        load_terrain(q)
+
+
+def test_load_terrain__bounds_outside_the_tiles(tmp_path):
+    p = write_hgt(tmp_path / "N10E010.hgt", rolling_tile())
+    with pytest.raises(TerrainBoundsError, match=r"extend outside the tiles"):
+        load_terrain(p, bounds_wgs84=(10.5, 10.5, 11.5, 10.8))
+    with pytest.raises(TerrainBoundsError, match=r"start .* outside the tiles"):
+        load_terrain(p, start_goal=((12.0, 10.5), (10.5, 10.5)))
+    with pytest.raises(UsageError, match="bounds_wgs84"):
+        load_terrain(p, bounds_wgs84=(11, 10, 10, 11))
+
+
+def test_load_terrain__tiles_that_do_not_touch_leave_a_gap_error(tmp_path):
+    a = write_hgt(tmp_path / "N10E010.hgt", rolling_tile(seed=1))
+    b = write_hgt(tmp_path / "N10E012.hgt", rolling_tile(seed=2))
+    with pytest.raises(TerrainBoundsError, match="not fully covered"):
+        load_terrain([a, b], resolution_m=2000.0)
+
+
+def test_load_terrain__all_void_tile(tmp_path):
+    p = write_hgt(tmp_path / "N10E010.hgt", np.full((1201, 1201), -32768, np.int16))
+    with pytest.raises(AllVoidError, match="no valid elevation"):
+        load_terrain(p, bounds_wgs84=(10.2, 10.2, 10.4, 10.4))
+
+
+def test_load_terrain__all_void_area_inside_a_valid_tile(tmp_path):
+    z = rolling_tile()
+    z[100:700, 100:700] = -32768
+    p = write_hgt(tmp_path / "N10E010.hgt", z)
+    with pytest.raises(AllVoidError):
+        load_terrain(p, bounds_wgs84=(10.2, 10.55, 10.45, 10.75))
+
+
+def test_load_terrain__bad_resolution_and_no_files(sample_dir):
+    with pytest.raises(UsageError, match="resolution_m"):
+        load_terrain(sample_dir / SAMPLE, resolution_m=-5)
+    with pytest.raises(UsageError, match="no DEM file"):
+        load_terrain([])
+
+
+def test_errors__are_gdgaco_errors_with_exit_code_2():
+    for cls in (TerrainFileError, TerrainBoundsError, AllVoidError):
+        assert issubclass(cls, GdgacoError) and cls.exit_code == 2
