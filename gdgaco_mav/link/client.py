@@ -1,0 +1,143 @@
+"""Blocking mission operations over a :class:`MavlinkLink`: the only place with real time.
+
+:class:`MissionClient` drives the :class:`MissionTransferClient` state machine with the link's
+clock and transport::
+
+    with MavlinkLink.open(url, params=cfg.link) as link:
+        link.wait_heartbeat()
+        client = MissionClient(link, params=cfg.link)
+        client.upload(mission, verify=True, progress=print)   # raises MissionTransferError
+        items = client.download()
+
+Every method raises :class:`~gdgaco_mav.errors.MissionTransferError` (``.result`` a
+:class:`MissionResult`) on failure. After a failed upload the vehicle may hold a mix of new and
+old items (ArduPilot does not roll back): upload the whole mission again.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from gdgaco_mav.errors import MissionTransferError
+from gdgaco_mav.link.results import MissionResult
+from gdgaco_mav.link.transfer import MissionTransferClient, Progress, TransferOutcome
+from gdgaco_mav.link.verify import readback_differences
+from gdgaco_mav.mission.items import MAV_MISSION_TYPE_MISSION, MissionItem
+from gdgaco_mav.mission.mission import Mission
+
+log = logging.getLogger(__name__)
+
+ProgressCallback = Callable[[Progress], None]
+
+#: wait at most this long in one recv, so progress and heartbeats keep flowing
+_MAX_WAIT_S = 0.1
+
+
+class MissionClient:
+    """Mission upload/download/clear/set-current/partial-write over one link, one at a time."""
+
+    def __init__(self, link: Any, *, params: Any = None, timeout_s: float | None = None,
+                 item_timeout_s: float | None = None, retries: int | None = None) -> None:
+        self.link = link
+        kw = dict(timeout_s=1.5, item_timeout_s=0.25, retries=5)
+        if params is not None:
+            kw.update(timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
+                      retries=params.retries)
+        for k, v in (("timeout_s", timeout_s), ("item_timeout_s", item_timeout_s), ("retries", retries)):
+            if v is not None:
+                kw[k] = v
+        self.machine = MissionTransferClient(own_system=link.system_id, own_component=link.component_id,
+                                             target_system=link.target_system,
+                                             target_component=link.target_component, **kw)
+
+    def autopilot(self) -> str:
+        """"ardupilot" or "px4" from the heartbeat seen so far (ArduPilot when unknown)."""
+        return "px4" if self.link.telemetry.state.is_px4 else "ardupilot"
+
+    # --- driving the machine ----------------------------------------------------------------
+    def _run(self, first: list[Any], progress: ProgressCallback | None) -> TransferOutcome:
+        m = self.machine
+        self.link.send_all(first)
+        last_done = -1
+        try:
+            while not m.finished:
+                now = self.link.clock()
+                wait = min(_MAX_WAIT_S, max(0.0, m.deadline_s - now))
+                msg = self.link.recv(wait)
+                now = self.link.clock()
+                out = m.on_message(now, msg) if msg is not None else m.on_tick(now)
+                self.link.send_all(out)
+                if progress is not None:
+                    p = m.progress
+                    if p.done != last_done:
+                        last_done = p.done
+                        progress(p)
+        except BaseException:
+            if m.busy:  # interrupted (Ctrl-C, link error): tell the vehicle, then re-raise
+                try:
+                    self.link.send_all(m.cancel(self.link.clock()))
+                except Exception:  # pragma: no cover - the link is already gone
+                    pass
+            raise
+        assert m.outcome is not None
+        return m.outcome
+
+    def _checked(self, first: list[Any], progress: ProgressCallback | None) -> TransferOutcome:
+        self._run(first, progress)
+        return self.machine.raise_for_result()
+
+    # --- operations ---------------------------------------------------------------------------
+    def upload(self, mission: Mission | Sequence[MissionItem], *, verify: bool = False,
+               progress: ProgressCallback | None = None,
+               mission_type: int = MAV_MISSION_TYPE_MISSION) -> TransferOutcome:
+        """Upload all items; with ``verify`` (or when the final ACK was lost) read back and compare."""
+        items, autopilot = _items_of(mission, self.autopilot())
+        outcome = self._checked(self.machine.start_upload(self.link.clock(), items, mission_type=mission_type),
+                                progress)
+        if verify or outcome.ack_lost:
+            self.verify(items, autopilot=autopilot, mission_type=mission_type)
+        return outcome
+
+    def verify(self, items: Sequence[MissionItem], *, autopilot: str | None = None,
+               mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
+        """Download and compare with ``items``; a difference raises VERIFY_MISMATCH."""
+        got = self.download(mission_type=mission_type)
+        diffs = readback_differences(items, got, autopilot=autopilot or self.autopilot())
+        if diffs:
+            raise MissionTransferError("mission read-back differs from the upload: " + "; ".join(diffs),
+                                       result=MissionResult.VERIFY_MISMATCH)
+
+    def download(self, *, progress: ProgressCallback | None = None,
+                 mission_type: int = MAV_MISSION_TYPE_MISSION) -> tuple[MissionItem, ...]:
+        return self._checked(self.machine.start_download(self.link.clock(), mission_type=mission_type),
+                             progress).items
+
+    def clear(self, *, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
+        self._checked(self.machine.start_clear(self.link.clock(), mission_type=mission_type), None)
+
+    def set_current(self, seq: int) -> None:
+        self._checked(self.machine.start_set_current(self.link.clock(), seq), None)
+
+    def write_partial(self, items: Sequence[MissionItem], *, verify: bool = False,
+                      mission_type: int = MAV_MISSION_TYPE_MISSION) -> TransferOutcome:
+        """Replace items ``items[0].seq .. items[-1].seq`` in place (MISSION_WRITE_PARTIAL_LIST)."""
+        outcome = self._checked(self.machine.start_partial_write(self.link.clock(), items,
+                                                                 mission_type=mission_type), None)
+        if verify:
+            got = self.download(mission_type=mission_type)
+            first = items[0].seq
+            window = got[first:first + len(items)]
+            diffs = readback_differences(list(items), list(window), autopilot=self.autopilot(),
+                                         home_item=first == 0 and self.autopilot() == "ardupilot")
+            if diffs:
+                raise MissionTransferError("partial write read-back differs: " + "; ".join(diffs),
+                                           result=MissionResult.VERIFY_MISMATCH)
+        return outcome
+
+
+def _items_of(mission: Mission | Sequence[MissionItem], default_autopilot: str) -> tuple[tuple[MissionItem, ...], str]:
+    if isinstance(mission, Mission):
+        return tuple(mission.items), mission.autopilot
+    return tuple(mission), default_autopilot

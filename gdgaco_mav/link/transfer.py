@@ -1,0 +1,498 @@
+"""The mission protocol client as an explicit state machine, with no I/O inside.
+
+The caller owns the clock and the transport. It starts one operation, feeds every incoming
+message and the time, and sends whatever the machine returns::
+
+    client = MissionTransferClient(own_system=1, own_component=191, target_system=1)
+    out = client.start_upload(now_s, items)         # -> [MISSION_COUNT]
+    while not client.finished:
+        for msg in out: transport.send(msg)
+        msg = transport.recv(timeout=client.deadline_s - now_s)
+        out = client.on_message(now, msg) if msg else client.on_tick(now)
+    client.raise_for_result()                       # MissionTransferError(result=...) on failure
+
+Operations (one at a time; :meth:`start_*` on a busy client raises ``RuntimeError``):
+
+* upload: MISSION_COUNT → answer each MISSION_REQUEST_INT *and* MISSION_REQUEST (ArduPilot asks
+  with the deprecated one even on MAVLink 2) with MISSION_ITEM_INT → MISSION_ACK.
+* partial write: MISSION_WRITE_PARTIAL_LIST(start, end) → the same item exchange for that range.
+* download: MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT k → MISSION_ITEM_INT k
+  → ... → our MISSION_ACK(ACCEPTED).
+* clear: MISSION_CLEAR_ALL → MISSION_ACK.  set current: MISSION_SET_CURRENT → MISSION_CURRENT.
+
+Timing (MAVLink mission protocol defaults, configurable): ``timeout_s`` (1.5 s) waiting for the
+answer to a command (COUNT, REQUEST_LIST, CLEAR_ALL, SET_CURRENT), ``item_timeout_s`` (0.25 s)
+between items. On a timeout the last message is sent again; ``retries`` consecutive timeouts
+at the same sequence number end the transfer with ``TIMEOUT``; the count resets whenever the
+sequence advances. Re-requests from the autopilot are answered without counting (it bounds
+them itself: ArduPilot cancels after 8 s with OPERATION_CANCELLED).
+
+Robustness rules (see ``docs/link.md``):
+
+* Only messages from the target system/component and addressed to us (or broadcast) and of
+  the operation's mission type are looked at; everything else is ignored, so traffic for another
+  ground station is never consumed.
+* MISSION_ACK(INVALID_SEQUENCE) during an upload is not fatal (ArduPilot sends it for a
+  duplicate/out-of-order item and carries on).
+* Stale messages from an earlier transfer are never taken for this one: an ACCEPTED ack before
+  every item was requested, a request beyond the next sequence, an item or count that was not
+  asked for are ignored.
+* When our final item is re-sent because the ack was lost and ArduPilot answers MISSION_ACK
+  (ERROR) ("no upload in progress"), the upload had completed: the result is ACCEPTED with
+  ``outcome.ack_lost = True``, and callers should verify by read-back.
+* Items are validated before anything is sent (:func:`validate_items`).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from gdgaco_mav.errors import MissionTransferError, MissionValidationError
+from gdgaco_mav.link.mavlink import mavlink
+from gdgaco_mav.link.results import MissionResult
+from gdgaco_mav.mission.items import MAV_MISSION_TYPE_MISSION, MissionItem
+
+log = logging.getLogger(__name__)
+
+#: MISSION_COUNT.count is a uint16
+MAX_ITEMS = 65535
+
+#: Frames whose x/y are latitude/longitude (degE7 in MISSION_ITEM_INT)
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
+#: Frames that are valid in a mission at all (MAV_FRAME enum, deprecated local ones included)
+KNOWN_FRAMES = frozenset(v for k, v in vars(mavlink).items()
+                         if k.startswith("MAV_FRAME_") and isinstance(v, int) and k != "MAV_FRAME_ENUM_END")
+KNOWN_COMMANDS = frozenset(v for k, v in vars(mavlink).items()
+                           if k.startswith("MAV_CMD_") and isinstance(v, int) and k != "MAV_CMD_ENUM_END")
+
+
+class Operation(enum.Enum):
+    UPLOAD = "upload"
+    PARTIAL_WRITE = "partial write"
+    DOWNLOAD = "download"
+    CLEAR = "clear"
+    SET_CURRENT = "set current"
+
+
+class Step(enum.Enum):
+    IDLE = "idle"
+    WAIT_FIRST_REQUEST = "wait first request"  # upload/partial: COUNT/PARTIAL sent
+    SEND_ITEMS = "send items"  # upload/partial: answering requests, waiting for next or ACK
+    WAIT_COUNT = "wait count"  # download: REQUEST_LIST sent
+    REQUEST_ITEMS = "request items"  # download
+    WAIT_ACK = "wait ack"  # clear
+    WAIT_CURRENT = "wait current"  # set current
+    DONE = "done"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TransferOutcome:
+    """How an operation ended."""
+
+    operation: Operation
+    result: MissionResult
+    items: tuple[MissionItem, ...] = ()  #: download: the items received, in seq order
+    ack_lost: bool = False  #: upload accepted but the final ACK never arrived (verify it!)
+    detail: str = ""
+    resends: int = 0  #: messages we sent again after a timeout or a re-request
+
+    @property
+    def ok(self) -> bool:
+        return self.result is MissionResult.ACCEPTED
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Progress:
+    operation: Operation
+    done: int  #: items transferred so far
+    total: int  #: items in the transfer (0 while unknown)
+
+
+def validate_items(items: Sequence[MissionItem], *, mission_type: int = MAV_MISSION_TYPE_MISSION,
+                   first_seq: int = 0) -> None:
+    """Check items before any of them is sent; raise :class:`MissionValidationError` naming one.
+
+    Sequence numbers contiguous from ``first_seq``, one mission type, a known frame and command,
+    latitude/longitude in range for global frames, finite altitude, no infinite params (NaN is
+    allowed: many commands use it for "unchanged"), byte-sized flags.
+    """
+    if len(items) > MAX_ITEMS:
+        raise MissionValidationError(f"mission: {len(items)} items, at most {MAX_ITEMS} fit in MISSION_COUNT")
+    for i, it in enumerate(items):
+        where = f"mission item {first_seq + i}"
+        if it.seq != first_seq + i:
+            raise MissionValidationError(f"{where}: seq is {it.seq}, expected {first_seq + i}")
+        if it.mission_type != mission_type:
+            raise MissionValidationError(f"{where}: mission_type {it.mission_type}, expected {mission_type}")
+        if it.frame not in KNOWN_FRAMES:
+            raise MissionValidationError(f"{where}: unknown frame {it.frame}")
+        if it.command not in KNOWN_COMMANDS:
+            raise MissionValidationError(f"{where}: unknown command {it.command}")
+        if not (0 <= it.current <= 255 and 0 <= it.autocontinue <= 255):
+            raise MissionValidationError(f"{where}: current/autocontinue must be 0..255")
+        if not (-2**31 <= it.x < 2**31 and -2**31 <= it.y < 2**31):
+            raise MissionValidationError(f"{where}: x/y do not fit in int32")
+        for n, p in enumerate(it.params, start=1):
+            if math.isinf(p):
+                raise MissionValidationError(f"{where}: param{n} is infinite")
+        if not math.isfinite(it.z):
+            raise MissionValidationError(f"{where}: z (altitude) must be finite, got {it.z}")
+        if it.frame in GLOBAL_FRAMES and not (it.x == 0 and it.y == 0):
+            if not -900_000_000 <= it.x <= 900_000_000:
+                raise MissionValidationError(f"{where}: latitude {it.x / 1e7} out of range [-90, 90]")
+            if not -1_800_000_000 <= it.y <= 1_800_000_000:
+                raise MissionValidationError(f"{where}: longitude {it.y / 1e7} out of range [-180, 180]")
+
+
+def item_to_msg(item: MissionItem, target_system: int, target_component: int) -> Any:
+    """MissionItem → MISSION_ITEM_INT message."""
+    return mavlink.MAVLink_mission_item_int_message(
+        target_system, target_component, item.seq, item.frame, item.command, item.current,
+        item.autocontinue, item.param1, item.param2, item.param3, item.param4,
+        item.x, item.y, item.z, item.mission_type)
+
+
+def item_from_msg(msg: Any) -> MissionItem:
+    """MISSION_ITEM_INT (or the float MISSION_ITEM, converted to degE7 in global frames) → item."""
+    x, y = msg.x, msg.y
+    if msg.get_type() == "MISSION_ITEM":
+        if msg.frame in GLOBAL_FRAMES:
+            x, y = int(round(x * 1e7)), int(round(y * 1e7))
+        else:
+            x, y = int(round(x)), int(round(y))
+    return MissionItem(seq=int(msg.seq), frame=int(msg.frame), command=int(msg.command),
+                       current=int(msg.current), autocontinue=int(msg.autocontinue),
+                       param1=float(msg.param1), param2=float(msg.param2), param3=float(msg.param3),
+                       param4=float(msg.param4), x=int(x), y=int(y), z=float(msg.z),
+                       mission_type=int(getattr(msg, "mission_type", 0)))
+
+
+class MissionTransferClient:
+    """One mission-protocol operation at a time, driven by ``on_message``/``on_tick``.
+
+    Every public method takes ``now_s`` (any monotonic clock, seconds) and returns the list of
+    pymavlink messages to send, in order. Nothing here reads a clock, sleeps or touches a socket.
+    """
+
+    def __init__(self, *, own_system: int, own_component: int, target_system: int,
+                 target_component: int = 1, timeout_s: float = 1.5, item_timeout_s: float = 0.25,
+                 retries: int = 5) -> None:
+        if timeout_s <= 0 or item_timeout_s <= 0 or retries < 0:
+            raise ValueError("timeouts must be > 0 and retries >= 0")
+        self.own_system = own_system
+        self.own_component = own_component
+        self.target_system = target_system
+        self.target_component = target_component
+        self.timeout_s = timeout_s
+        self.item_timeout_s = item_timeout_s
+        self.retries = retries
+        self._reset()
+        self.outcome: TransferOutcome | None = None
+
+    @classmethod
+    def from_params(cls, params: Any) -> "MissionTransferClient":
+        """Build from :class:`gdgaco_mav.config.LinkParams`."""
+        return cls(own_system=params.system_id, own_component=params.component_id,
+                   target_system=params.target_system, target_component=params.target_component,
+                   timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
+                   retries=params.retries)
+
+    # --- state ------------------------------------------------------------------------
+    def _reset(self) -> None:
+        self.step = Step.IDLE
+        self.operation: Operation | None = None
+        self.mission_type = MAV_MISSION_TYPE_MISSION
+        self._items: tuple[MissionItem, ...] = ()
+        self._first = 0  # first seq of the transfer (partial write: start_index)
+        self._last = -1  # last seq of the transfer
+        self._highest = -1  # upload: highest seq requested so far; download: last seq received
+        self._received: list[MissionItem] = []
+        self._count = 0
+        self._tries = 0  # consecutive timeouts at the current sequence
+        self._resends = 0
+        self._final_resent = False
+        self._last_sent: Any = None
+        self._current_target = -1
+        self.deadline_s = math.inf
+
+    @property
+    def busy(self) -> bool:
+        return self.step not in (Step.IDLE, Step.DONE)
+
+    @property
+    def finished(self) -> bool:
+        return self.step is Step.DONE
+
+    @property
+    def result(self) -> MissionResult | None:
+        return self.outcome.result if self.outcome else None
+
+    @property
+    def progress(self) -> Progress:
+        op = self.operation or Operation.UPLOAD
+        if op in (Operation.UPLOAD, Operation.PARTIAL_WRITE):
+            total = self._last - self._first + 1
+            done = max(0, self._highest - self._first) + (1 if self.finished and self.outcome and self.outcome.ok else 0)
+            return Progress(operation=op, done=min(done, total), total=total)
+        if op is Operation.DOWNLOAD:
+            return Progress(operation=op, done=len(self._received), total=self._count)
+        return Progress(operation=op, done=1 if self.finished else 0, total=1)
+
+    def raise_for_result(self) -> TransferOutcome:
+        """Return the outcome if it is ACCEPTED; raise :class:`MissionTransferError` otherwise."""
+        if self.outcome is None:
+            raise RuntimeError("no operation has finished")
+        if not self.outcome.ok:
+            o = self.outcome
+            text = f"mission {o.operation.value} failed: {o.result.mav_name}"
+            raise MissionTransferError(f"{text} ({o.detail})" if o.detail else text, result=o.result)
+        return self.outcome
+
+    # --- starting operations ------------------------------------------------------------
+    def _begin(self, op: Operation, now_s: float, mission_type: int) -> None:
+        if self.busy:
+            raise RuntimeError(f"a mission {self.operation.value} is in progress")  # type: ignore[union-attr]
+        self._reset()
+        self.outcome = None
+        self.operation = op
+        self.mission_type = mission_type
+        self._started_s = now_s
+
+    def start_upload(self, now_s: float, items: Sequence[MissionItem], *,
+                     mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
+        """Validate ``items`` (seq 0..n-1), then send MISSION_COUNT.
+
+        An empty list is sent as MISSION_COUNT(0), which clears the mission on both autopilots.
+        """
+        items = tuple(items)
+        validate_items(items, mission_type=mission_type)
+        self._begin(Operation.UPLOAD, now_s, mission_type)
+        self._items = items
+        self._first, self._last = 0, len(items) - 1
+        self._count = len(items)
+        self.step = Step.WAIT_FIRST_REQUEST
+        msg = mavlink.MAVLink_mission_count_message(self.target_system, self.target_component,
+                                                    len(items), mission_type)
+        return self._send(now_s, msg, self.timeout_s)
+
+    def start_partial_write(self, now_s: float, items: Sequence[MissionItem], *,
+                            mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
+        """Replace items ``items[0].seq .. items[-1].seq`` of the vehicle's mission in place."""
+        items = tuple(items)
+        if not items:
+            raise MissionValidationError("partial write: no items given")
+        validate_items(items, mission_type=mission_type, first_seq=items[0].seq)
+        self._begin(Operation.PARTIAL_WRITE, now_s, mission_type)
+        self._items = items
+        self._first, self._last = items[0].seq, items[-1].seq
+        self._highest = self._first - 1
+        self.step = Step.WAIT_FIRST_REQUEST
+        msg = mavlink.MAVLink_mission_write_partial_list_message(
+            self.target_system, self.target_component, self._first, self._last, mission_type)
+        return self._send(now_s, msg, self.timeout_s)
+
+    def start_download(self, now_s: float, *, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
+        self._begin(Operation.DOWNLOAD, now_s, mission_type)
+        self.step = Step.WAIT_COUNT
+        msg = mavlink.MAVLink_mission_request_list_message(self.target_system, self.target_component, mission_type)
+        return self._send(now_s, msg, self.timeout_s)
+
+    def start_clear(self, now_s: float, *, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
+        self._begin(Operation.CLEAR, now_s, mission_type)
+        self.step = Step.WAIT_ACK
+        msg = mavlink.MAVLink_mission_clear_all_message(self.target_system, self.target_component, mission_type)
+        return self._send(now_s, msg, self.timeout_s)
+
+    def start_set_current(self, now_s: float, seq: int) -> list[Any]:
+        """MISSION_SET_CURRENT; done when MISSION_CURRENT reports ``seq``."""
+        if not 0 <= seq <= MAX_ITEMS:
+            raise MissionValidationError(f"set current: seq {seq} out of range")
+        self._begin(Operation.SET_CURRENT, now_s, MAV_MISSION_TYPE_MISSION)
+        self.step = Step.WAIT_CURRENT
+        self._current_target = seq
+        msg = mavlink.MAVLink_mission_set_current_message(self.target_system, self.target_component, seq)
+        return self._send(now_s, msg, self.timeout_s)
+
+    def cancel(self, now_s: float) -> list[Any]:
+        """Abort the running operation: MISSION_ACK(OPERATION_CANCELLED) to the vehicle."""
+        if not self.busy:
+            return []
+        ack = self._ack(MissionResult.OPERATION_CANCELLED)
+        self._finish(MissionResult.CANCELLED, "cancelled by the client")
+        return [ack]
+
+    # --- events -------------------------------------------------------------------------
+    def on_tick(self, now_s: float) -> list[Any]:
+        """Call when time passes without a message (at least at ``deadline_s``)."""
+        if not self.busy or now_s < self.deadline_s:
+            return []
+        self._tries += 1
+        if self._tries > self.retries:
+            self._finish(MissionResult.TIMEOUT, f"no answer after {self.retries} retries ({self.step.value})")
+            return []
+        self._resends += 1
+        if self.step is Step.SEND_ITEMS and self._highest == self._last:
+            self._final_resent = True
+        log.debug("mission %s: timeout in %s, resend %d/%d", self.operation.value, self.step.value,  # type: ignore[union-attr]
+                  self._tries, self.retries)
+        wait = self.item_timeout_s if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS) else self.timeout_s
+        return self._send(now_s, self._last_sent, wait)
+
+    def on_message(self, now_s: float, msg: Any) -> list[Any]:
+        """Feed one received message; returns the messages to send (often none)."""
+        if not self.busy or msg is None:
+            return self.on_tick(now_s) if self.busy else []
+        if not self._relevant(msg):
+            return self.on_tick(now_s)
+        kind = msg.get_type()
+        handler = _HANDLERS.get((self.step, kind))
+        out = handler(self, now_s, msg) if handler else []
+        return out + (self.on_tick(now_s) if self.busy else [])
+
+    # --- filtering ----------------------------------------------------------------------
+    def _relevant(self, msg: Any) -> bool:
+        if msg.get_srcSystem() != self.target_system:
+            return False
+        if self.target_component not in (0, msg.get_srcComponent()):
+            return False
+        ts = getattr(msg, "target_system", None)
+        if ts is not None and ts not in (0, self.own_system):
+            return False
+        tc = getattr(msg, "target_component", None)
+        if tc is not None and tc not in (0, self.own_component):
+            return False
+        mt = getattr(msg, "mission_type", None)
+        return mt is None or mt == self.mission_type
+
+    # --- helpers ------------------------------------------------------------------------
+    def _send(self, now_s: float, msg: Any, wait_s: float) -> list[Any]:
+        self._last_sent = msg
+        self.deadline_s = now_s + wait_s
+        return [msg]
+
+    def _ack(self, result: MissionResult) -> Any:
+        return mavlink.MAVLink_mission_ack_message(self.target_system, self.target_component,
+                                                   int(result), self.mission_type)
+
+    def _finish(self, result: MissionResult, detail: str = "", *, ack_lost: bool = False) -> None:
+        """The one place an operation ends."""
+        items = tuple(self._received) if self.operation is Operation.DOWNLOAD and result.ok else ()
+        self.outcome = TransferOutcome(operation=self.operation, result=result, items=items,  # type: ignore[arg-type]
+                                       ack_lost=ack_lost, detail=detail, resends=self._resends)
+        self.step = Step.DONE
+        self.deadline_s = math.inf
+        level = logging.DEBUG if result.ok else logging.WARNING
+        log.log(level, "mission %s finished: %s%s", self.operation.value, result.mav_name,  # type: ignore[union-attr]
+                f" ({detail})" if detail else "")
+
+    # --- upload / partial write ---------------------------------------------------------
+    def _on_request(self, now_s: float, msg: Any) -> list[Any]:
+        seq = int(msg.seq)
+        if seq < self._first or seq > self._last:
+            log.debug("ignoring request for seq %d outside %d..%d", seq, self._first, self._last)
+            return []
+        if seq > self._highest + 1:
+            log.debug("ignoring request for seq %d, next is %d (stale?)", seq, self._highest + 1)
+            return []
+        if seq == self._highest + 1:
+            self._highest = seq
+            self._tries = 0
+            self._final_resent = False
+        else:
+            self._resends += 1  # a re-request: answer it, the vehicle bounds its own retries
+            if seq == self._last:
+                self._final_resent = True
+        self.step = Step.SEND_ITEMS
+        item = self._items[seq - self._first]
+        return self._send(now_s, item_to_msg(item, self.target_system, self.target_component),
+                          self.item_timeout_s)
+
+    def _on_upload_ack(self, now_s: float, msg: Any) -> list[Any]:
+        result = MissionResult.from_wire(msg.type)
+        all_sent = self.step is Step.SEND_ITEMS and self._highest == self._last
+        if result is MissionResult.INVALID_SEQUENCE:
+            log.debug("INVALID_SEQUENCE during upload (not fatal)")
+            return []
+        if result.ok:
+            if all_sent or (self.operation is Operation.UPLOAD and self._count == 0):
+                self._finish(MissionResult.ACCEPTED)
+            else:
+                log.debug("ignoring ACCEPTED ack before all items were requested (stale)")
+            return []
+        if result is MissionResult.ERROR and all_sent and self._final_resent:
+            # ArduPilot answers a re-sent final item with ERROR ("not receiving"): it had finished
+            self._finish(MissionResult.ACCEPTED, "final ACK lost", ack_lost=True)
+            return []
+        self._finish(result, f"at item {max(self._highest, self._first)}" if self._highest >= self._first else "")
+        return []
+
+    # --- download ------------------------------------------------------------------------
+    def _on_count(self, now_s: float, msg: Any) -> list[Any]:
+        self._count = int(msg.count)
+        self._tries = 0
+        if self._count == 0:
+            ack = self._ack(MissionResult.ACCEPTED)
+            self._finish(MissionResult.ACCEPTED)
+            return [ack]
+        self.step = Step.REQUEST_ITEMS
+        return self._request(now_s, 0)
+
+    def _request(self, now_s: float, seq: int) -> list[Any]:
+        msg = mavlink.MAVLink_mission_request_int_message(self.target_system, self.target_component,
+                                                          seq, self.mission_type)
+        return self._send(now_s, msg, self.item_timeout_s)
+
+    def _on_item(self, now_s: float, msg: Any) -> list[Any]:
+        seq = int(msg.seq)
+        if seq != len(self._received):
+            log.debug("ignoring item %d, expected %d", seq, len(self._received))
+            return []
+        self._received.append(item_from_msg(msg))
+        self._tries = 0
+        if len(self._received) == self._count:
+            ack = self._ack(MissionResult.ACCEPTED)
+            self._finish(MissionResult.ACCEPTED)
+            return [ack]
+        return self._request(now_s, seq + 1)
+
+    def _on_download_ack(self, now_s: float, msg: Any) -> list[Any]:
+        result = MissionResult.from_wire(msg.type)
+        if result.ok or result is MissionResult.INVALID_SEQUENCE:
+            return []  # stale ack of an earlier transfer / reply to a duplicate request
+        self._finish(result, f"after {len(self._received)} of {self._count} items")
+        return []
+
+    # --- clear / set current ---------------------------------------------------------------
+    def _on_clear_ack(self, now_s: float, msg: Any) -> list[Any]:
+        result = MissionResult.from_wire(msg.type)
+        if result is MissionResult.INVALID_SEQUENCE:
+            return []
+        self._finish(result)
+        return []
+
+    def _on_current(self, now_s: float, msg: Any) -> list[Any]:
+        if int(msg.seq) == self._current_target:
+            self._finish(MissionResult.ACCEPTED)
+        return []
+
+
+_HANDLERS = {
+    (Step.WAIT_FIRST_REQUEST, "MISSION_REQUEST"): MissionTransferClient._on_request,
+    (Step.WAIT_FIRST_REQUEST, "MISSION_REQUEST_INT"): MissionTransferClient._on_request,
+    (Step.WAIT_FIRST_REQUEST, "MISSION_ACK"): MissionTransferClient._on_upload_ack,
+    (Step.SEND_ITEMS, "MISSION_REQUEST"): MissionTransferClient._on_request,
+    (Step.SEND_ITEMS, "MISSION_REQUEST_INT"): MissionTransferClient._on_request,
+    (Step.SEND_ITEMS, "MISSION_ACK"): MissionTransferClient._on_upload_ack,
+    (Step.WAIT_COUNT, "MISSION_COUNT"): MissionTransferClient._on_count,
+    (Step.WAIT_COUNT, "MISSION_ACK"): MissionTransferClient._on_download_ack,
+    (Step.REQUEST_ITEMS, "MISSION_ITEM_INT"): MissionTransferClient._on_item,
+    (Step.REQUEST_ITEMS, "MISSION_ITEM"): MissionTransferClient._on_item,
+    (Step.REQUEST_ITEMS, "MISSION_ACK"): MissionTransferClient._on_download_ack,
+    (Step.WAIT_ACK, "MISSION_ACK"): MissionTransferClient._on_clear_ack,
+    (Step.WAIT_CURRENT, "MISSION_CURRENT"): MissionTransferClient._on_current,
+}
