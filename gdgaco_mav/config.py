@@ -162,9 +162,15 @@ class PlannerParams:
     stall_iterations: int = 20  #: stop after K iterations without improvement
     time_budget_s: float = 5.0
     energy_weight: float = 0.5  #: share of energy (vs length) in the edge cost, 0..1
+    gain: bool = True  #: apply the gain of eq. 18-21 (off only for the ablation)
+    tau_min: float = 0.01  #: lower pheromone bound (both modes: eq. 20 may subtract below 0)
+    tau_max: float = 20.0  #: upper pheromone bound (default mode only)
+    elite_weight: float = 1.0  #: deposit weight of the best-so-far ant (default mode only)
 
     def __post_init__(self) -> None:
         _check(self.mode in ("default", "paper"), "mode: expected 'default' or 'paper'")
+        _check(0 < self.tau_min < self.tau_max, "tau_min/tau_max: need 0 < tau_min < tau_max")
+        _check(self.elite_weight >= 0, "elite_weight: must be >= 0")
         _check(self.ants >= 1, "ants: must be >= 1")
         _check(self.iterations >= 1, "iterations: must be >= 1")
         _check(0 < self.rho < 1, "rho: must be in (0, 1)")

@@ -1,0 +1,294 @@
+"""Numba kernels of GDGACO: one colony iteration (forward moves, then the pheromone update).
+
+Arrays and scalars only; randomness from a xorshift64* state (``rng_state[0]``, uint64) that the
+caller seeds from a ``numpy.random.Generator``. Equation numbers refer to the paper.
+
+Pheromone is evaporated lazily: ``tau[i, :]`` is exact at the end of iteration ``last[i]``; its
+value at the end of iteration ``t`` is ``max(tau_min, tau[i, :] * (1 - rho) ** (t - last[i]))``
+(identical to evaporating and clamping every edge every iteration, since only the lower bound
+can bind while a node is untouched). Only the nodes the ants visit are touched.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from gdgaco_mav.plan._graph_kernels import moving_signed_distance, node_xy
+
+INF = math.inf
+
+MODE_DEFAULT = 0  #: progress and heuristic from the cost-to-go field
+MODE_PAPER = 1  #: progress by straight-line (eq. 11) distance, eta = 1/d (eq. 23)
+
+
+@njit(cache=True, inline="always")
+def _rand(state):
+    """Uniform double in [0, 1) from a xorshift64* generator (state updated in place)."""
+    x = state[0]
+    x ^= x >> np.uint64(12)
+    x ^= x << np.uint64(25)
+    x ^= x >> np.uint64(27)
+    state[0] = x
+    return float((x * np.uint64(2685821657736338717)) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, inline="always")
+def _tau_read(tau, last, i, d, it, decay, tau_min):
+    """Pheromone of edge (i, d) as of the end of iteration ``it - 1``."""
+    v = tau[i, d] * decay[it - 1 - last[i]]
+    return v if v > tau_min else tau_min
+
+
+@njit(cache=True, inline="always")
+def sigmoid_gain(progress, lam):
+    """Eq. 19/21: Gain = 1 / (1 + exp(-lambda * progress))."""
+    return 1.0 / (1.0 + math.exp(-lam * progress))
+
+
+@njit(cache=True)
+def progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node_z, goal_xyz,
+                    clearance, sep_m, obs_weight, out):
+    """Eq. 18 progress of every neighbour j of i (``out[d]``, +inf where no edge).
+
+    default: ``(c_ij + h_j) / h_i`` (cost-to-go; 1 on optimal edges);
+    paper:   ``(delta_jDest + p_obs_j) / d_iDest`` with delta and d the eq. 11 distances and
+             ``p_obs_j = obs_weight * res * min(1, sep / clearance_j)`` the obstacle term.
+    """
+    deg = nbr.shape[1]
+    if mode == MODE_DEFAULT:
+        hi = h[i]
+        for d in range(deg):
+            j = nbr[i, d]
+            if j < 0 or hi <= 0.0 or not h[j] < INF:
+                out[d] = INF
+            else:
+                out[d] = (cost[i, d] + h[j]) / hi
+    else:
+        ix, iy = node_xy(i, nx, n_layers, x_min, y_max, res)
+        di = math.sqrt((ix - goal_xyz[0]) ** 2 + (iy - goal_xyz[1]) ** 2 + (node_z[i] - goal_xyz[2]) ** 2)
+        if di <= 0.0:
+            di = 1e-9
+        for d in range(deg):
+            j = nbr[i, d]
+            if j < 0:
+                out[d] = INF
+                continue
+            jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
+            dj = math.sqrt((jx - goal_xyz[0]) ** 2 + (jy - goal_xyz[1]) ** 2 + (node_z[j] - goal_xyz[2]) ** 2)
+            cl = clearance[j]
+            pen = 0.0
+            if cl < INF:
+                pen = obs_weight * res * min(1.0, sep_m / max(cl, 1e-9))
+            out[d] = (dj + pen) / di
+
+
+@njit(cache=True)
+def construct_ants(nbr, cost, length, energy, deg_count, h, tau, last, it, decay, tau_min,
+                   start, goal, mode, alpha, beta, nx, n_layers, x_min, y_max, res, node_z,
+                   mov, sep_m, speed_m_s, t0_s, rng_state, stamp, stamp0,
+                   trails, trail_dirs, trail_len, reached, ant_cost, ant_len, ant_energy):
+    """Forward moves of every ant (eq. 22 node transition probability).
+
+    Ant k walks from ``start`` choosing among allowed, unvisited neighbours j with probability
+    proportional to ``tau_ij^alpha * eta_ij^beta * n_j / (n_j + 1)`` (n_j: allowed onward
+    neighbours of j besides i; the goal always counts 1). eta is eq. 23 ``1 / d_ij`` in paper
+    mode and ``1 / (c_ij + regret_ij)`` in default mode (regret = c_ij + h_j - h_i >= 0). A
+    neighbour is not allowed if a moving obstacle is within ``sep_m`` of it at the ant's arrival
+    time. An ant stops at the goal, at a dead end, or after ``trails.shape[1] - 1`` steps.
+    """
+    n_ants, max_nodes = trails.shape
+    deg = nbr.shape[1]
+    w = np.empty(deg)
+    has_mov = mov.shape[0] > 0
+    fast = alpha == 1.0 and beta == 2.0
+    for k in range(n_ants):
+        s = stamp0 + k
+        cur = start
+        stamp[cur] = s
+        trails[k, 0] = cur
+        nsteps = 0
+        c_acc = 0.0
+        l_acc = 0.0
+        e_acc = 0.0
+        ok = False
+        while nsteps < max_nodes - 1:
+            total = 0.0
+            for d in range(deg):
+                j = nbr[cur, d]
+                w[d] = 0.0
+                if j < 0 or stamp[j] == s:
+                    continue
+                if has_mov:
+                    jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
+                    t = t0_s + (l_acc + length[cur, d]) / speed_m_s
+                    if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
+                        continue
+                if j == goal:
+                    nfac = 1.0
+                else:
+                    nj = deg_count[j] - 1
+                    nfac = nj / (nj + 1.0)
+                    if nfac <= 0.0:
+                        continue
+                if mode == MODE_DEFAULT:
+                    eta = 1.0 / (2.0 * cost[cur, d] + h[j] - h[cur] + 1e-12)
+                else:
+                    eta = 1.0 / length[cur, d]
+                ta = _tau_read(tau, last, cur, d, it, decay, tau_min)
+                if fast:
+                    v = ta * eta * eta * nfac
+                else:
+                    v = (ta ** alpha) * (eta ** beta) * nfac
+                w[d] = v
+                total += v
+            if total <= 0.0 or not total < INF:
+                break  # dead end
+            u = _rand(rng_state) * total
+            pick = -1
+            acc = 0.0
+            for d in range(deg):
+                if w[d] > 0.0:
+                    pick = d
+                    acc += w[d]
+                    if u < acc:
+                        break
+            j = nbr[cur, pick]
+            trail_dirs[k, nsteps] = pick
+            c_acc += cost[cur, pick]
+            l_acc += length[cur, pick]
+            e_acc += energy[cur, pick]
+            nsteps += 1
+            trails[k, nsteps] = j
+            stamp[j] = s
+            cur = j
+            if j == goal:
+                ok = True
+                break
+        trail_len[k] = nsteps + 1
+        reached[k] = ok
+        ant_cost[k] = c_acc
+        ant_len[k] = l_acc
+        ant_energy[k] = e_acc
+
+
+@njit(cache=True, inline="always")
+def _touch(tau, last, i, it, decay, tau_min, rho):
+    """Bring node i's pheromone to the end of iteration ``it - 1`` and evaporate once (eq. 20)."""
+    if last[i] < it:
+        f = decay[it - 1 - last[i]]
+        for d in range(tau.shape[1]):
+            v = tau[i, d] * f
+            if v < tau_min:
+                v = tau_min
+            tau[i, d] = v * (1.0 - rho)
+        last[i] = it
+
+
+@njit(cache=True)
+def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, decay, tau_min, tau_max,
+                     rho, lam, gain_on, mode, trails, trail_dirs, trail_len, reached, ant_cost,
+                     quality_ref, d_ref, e_ref, sep_m, obs_weight, nx, n_layers, x_min, y_max, res,
+                     node_z, goal_xyz, goal, elite_trail, elite_dirs, elite_len, elite_weight):
+    """Backward moves: evaporation, deposit (eq. 25) and gain (eq. 18-21, applied by eq. 20).
+
+    * Deposit (successful ants only, plus the best-so-far ant with ``elite_weight``): eq. 25's
+      three terms made dimensionless and averaged, ``(d_ref/d_ij + e_ref/E_ij + c_i/(c_i+sep))/3``;
+      in default mode multiplied by the ant's quality ``quality_ref / cost_k`` (<= 1) and divided
+      by the number of ants (the colony deposits at most about one unit per edge, so the gain,
+      which is computed from the exact cost-to-go, dominates the stochastic evidence).
+    * Gain (every ant's trail, successful or not, when ``gain_on``): at each trail node i the
+      neighbours of least progress (eq. 18) get ``+Gain_ij`` and all others ``-Gain_ij`` (eq. 20).
+    * Finally every touched edge is clamped to ``[tau_min, tau_max]``.
+    """
+    n_ants = trails.shape[0]
+    deg = nbr.shape[1]
+    prog = np.empty(deg)
+    # evaporation of touched nodes
+    for k in range(n_ants):
+        for s in range(trail_len[k]):
+            _touch(tau, last, trails[k, s], it, decay, tau_min, rho)
+    for s in range(elite_len):
+        _touch(tau, last, elite_trail[s], it, decay, tau_min, rho)
+    # deposit eq. 25
+    for k in range(n_ants + 1):
+        if k < n_ants:
+            if not reached[k]:
+                continue
+            m = trail_len[k] - 1
+            q = 1.0
+            if mode == MODE_DEFAULT and ant_cost[k] > 0.0:
+                q = min(1.0, quality_ref / ant_cost[k]) / n_ants
+        else:
+            m = elite_len - 1
+            q = elite_weight / n_ants if mode == MODE_DEFAULT else elite_weight
+            if m <= 0 or q <= 0.0:
+                continue
+        for s in range(m):
+            if k < n_ants:
+                i = trails[k, s]
+                d = trail_dirs[k, s]
+            else:
+                i = elite_trail[s]
+                d = elite_dirs[s]
+            cl = clearance[i]
+            obs_term = 1.0 if not cl < INF else cl / (cl + sep_m)
+            e = energy[i, d]
+            e_term = e_ref / e if e > 0.0 else 1.0
+            tau[i, d] += q * (d_ref / length[i, d] + e_term + obs_term) / 3.0
+    # gain eq. 18-21 on every ant's trail
+    if gain_on:
+        for k in range(n_ants):
+            for s in range(trail_len[k]):
+                i = trails[k, s]
+                if i == goal:
+                    continue
+                progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node_z,
+                                goal_xyz, clearance, sep_m, obs_weight, prog)
+                best = INF
+                for d in range(deg):
+                    if prog[d] < best:
+                        best = prog[d]
+                if not best < INF:
+                    continue
+                tol = 1e-12 * (1.0 + abs(best))
+                for d in range(deg):
+                    if prog[d] < INF:
+                        g = sigmoid_gain(prog[d], lam)
+                        if prog[d] <= best + tol:
+                            tau[i, d] += g
+                        else:
+                            tau[i, d] -= g
+    # bounds
+    for k in range(n_ants):
+        for s in range(trail_len[k]):
+            i = trails[k, s]
+            for d in range(deg):
+                v = tau[i, d]
+                if v < tau_min:
+                    tau[i, d] = tau_min
+                elif v > tau_max:
+                    tau[i, d] = tau_max
+    for s in range(elite_len):
+        i = elite_trail[s]
+        for d in range(deg):
+            v = tau[i, d]
+            if v < tau_min:
+                tau[i, d] = tau_min
+            elif v > tau_max:
+                tau[i, d] = tau_max
+
+
+@njit(cache=True)
+def materialise(tau, last, it, decay, tau_min):
+    """Return the pheromone of every edge as of the end of iteration ``it`` (a new array)."""
+    n, deg = tau.shape
+    out = np.empty_like(tau)
+    for i in range(n):
+        f = decay[it - last[i]]
+        for d in range(deg):
+            v = tau[i, d] * f
+            out[i, d] = v if v > tau_min else tau_min
+    return out

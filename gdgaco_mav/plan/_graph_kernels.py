@@ -1,0 +1,254 @@
+"""Numba kernels on the planner's fixed-degree graph (arrays and scalars only).
+
+The graph is held as ``nbr[n, D]`` (int32 neighbour node id, -1 where there is no allowed edge)
+and ``cost[n, D]`` (float64, the objective of an edge; +inf where there is no edge). The
+neighbour structure is symmetric: ``nbr[i, d] == j`` iff ``nbr[j, opp[d]] == i``.
+
+Node ids are ``(row * nx + col) * L + layer``; cell centres follow :class:`Terrain`:
+``x = x_min + (col + 0.5) res``, ``y = y_max - (row + 0.5) res``.
+
+Moving obstacles come as ``mov[m, 9]`` rows ``x, y, z, vx, vy, vz, radius, t0, height`` (height
+NaN for a sphere), the same geometry as :class:`gdgaco_mav.world.obstacles.MovingObstacle`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+INF = math.inf
+
+
+# --- indexed binary min-heap (decrease-key), keys in a separate array ------------------------
+@njit(cache=True, inline="always")
+def _sift_up(heap, pos, keys, k):
+    node = heap[k]
+    key = keys[node]
+    while k > 0:
+        parent = (k - 1) >> 1
+        pn = heap[parent]
+        if keys[pn] <= key:
+            break
+        heap[k] = pn
+        pos[pn] = k
+        k = parent
+    heap[k] = node
+    pos[node] = k
+
+
+@njit(cache=True, inline="always")
+def _sift_down(heap, pos, keys, k, size):
+    node = heap[k]
+    key = keys[node]
+    while True:
+        child = 2 * k + 1
+        if child >= size:
+            break
+        if child + 1 < size and keys[heap[child + 1]] < keys[heap[child]]:
+            child += 1
+        cn = heap[child]
+        if keys[cn] >= key:
+            break
+        heap[k] = cn
+        pos[cn] = k
+        k = child
+    heap[k] = node
+    pos[node] = k
+
+
+@njit(cache=True)
+def _heap_push_or_decrease(heap, pos, keys, size, node, key):
+    """Insert ``node`` with ``key`` or lower its key; returns the new size."""
+    keys[node] = key
+    if pos[node] < 0:
+        heap[size] = node
+        pos[node] = size
+        _sift_up(heap, pos, keys, size)
+        return size + 1
+    _sift_up(heap, pos, keys, pos[node])
+    return size
+
+
+@njit(cache=True)
+def _heap_pop(heap, pos, keys, size):
+    """Remove the minimum; returns (node, new size). ``pos`` of a popped node becomes -2."""
+    top = heap[0]
+    size -= 1
+    if size > 0:
+        heap[0] = heap[size]
+        pos[heap[0]] = 0
+        _sift_down(heap, pos, keys, 0, size)
+    pos[top] = -2
+    return top, size
+
+
+# --- geometry helpers ---------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def node_xy(i, nx, n_layers, x_min, y_max, res):
+    cell = i // n_layers
+    r = cell // nx
+    c = cell - r * nx
+    return x_min + (c + 0.5) * res, y_max - (r + 0.5) * res
+
+
+@njit(cache=True)
+def moving_signed_distance(mov, t, x, y, z):
+    """Smallest signed distance (m) from (x, y, z) to the moving obstacles at time ``t``."""
+    best = INF
+    for k in range(mov.shape[0]):
+        dt = t - mov[k, 7]
+        ox = mov[k, 0] + mov[k, 3] * dt
+        oy = mov[k, 1] + mov[k, 4] * dt
+        oz = mov[k, 2] + mov[k, 5] * dt
+        rad = mov[k, 6]
+        height = mov[k, 8]
+        if math.isnan(height):
+            d = math.sqrt((x - ox) ** 2 + (y - oy) ** 2 + (z - oz) ** 2) - rad
+        else:
+            hh = math.hypot(x - ox, y - oy) - rad
+            vv = abs(z - oz) - 0.5 * height
+            if hh > 0.0 or vv > 0.0:
+                d = math.hypot(max(hh, 0.0), max(vv, 0.0))
+            else:
+                d = max(hh, vv)
+        if d < best:
+            best = d
+    return best
+
+
+# --- reverse Dijkstra: cost-to-go to the goal ---------------------------------------------------
+@njit(cache=True)
+def cost_to_go(nbr, cost, opp, goal):
+    """Exact cost-to-go ``h[i]`` (min objective from i to ``goal``), +inf where unreachable."""
+    n, deg = nbr.shape
+    h = np.full(n, INF)
+    heap = np.empty(n, dtype=np.int32)
+    pos = np.full(n, -1, dtype=np.int32)
+    size = _heap_push_or_decrease(heap, pos, h, 0, goal, 0.0)
+    while size > 0:
+        j, size = _heap_pop(heap, pos, h, size)
+        hj = h[j]
+        for d in range(deg):
+            i = nbr[j, opp[d]]
+            if i < 0 or pos[i] == -2:
+                continue
+            if nbr[i, d] != j:
+                continue
+            cand = hj + cost[i, d]
+            if cand < h[i]:
+                size = _heap_push_or_decrease(heap, pos, h, size, i, cand)
+    return h
+
+
+# --- A* with time-aware moving obstacles -----------------------------------------------------
+@njit(cache=True)
+def astar(nbr, cost, length, start, goal, h_scale, nx, n_layers, x_min, y_max, res, node_z,
+          mov, sep_m, speed_m_s, t0_s):
+    """A* from ``start`` to ``goal``; heuristic ``h_scale`` × planar distance (admissible).
+
+    A node is rejected when a moving obstacle is within ``sep_m`` of it at the arrival time
+    ``t0_s + path length / speed_m_s`` of the path being relaxed. Returns
+    ``(parent, g, expanded, rejected)``; ``g[goal]`` is +inf when the goal was not reached.
+    """
+    n, deg = nbr.shape
+    g = np.full(n, INF)
+    f = np.full(n, INF)
+    glen = np.zeros(n)
+    parent = np.full(n, -1, dtype=np.int32)
+    heap = np.empty(n, dtype=np.int32)
+    pos = np.full(n, -1, dtype=np.int32)
+    gx, gy = node_xy(goal, nx, n_layers, x_min, y_max, res)
+    sx, sy = node_xy(start, nx, n_layers, x_min, y_max, res)
+    g[start] = 0.0
+    size = _heap_push_or_decrease(heap, pos, f, 0, start, h_scale * math.hypot(sx - gx, sy - gy))
+    expanded = 0
+    rejected = 0
+    has_mov = mov.shape[0] > 0
+    while size > 0:
+        i, size = _heap_pop(heap, pos, f, size)
+        expanded += 1
+        if i == goal:
+            break
+        gi = g[i]
+        for d in range(deg):
+            j = nbr[i, d]
+            if j < 0 or pos[j] == -2:
+                continue
+            cand = gi + cost[i, d]
+            if cand < g[j]:
+                jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
+                jl = glen[i] + length[i, d]
+                if has_mov:
+                    t = t0_s + jl / speed_m_s
+                    if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
+                        rejected += 1
+                        continue
+                g[j] = cand
+                glen[j] = jl
+                parent[j] = i
+                size = _heap_push_or_decrease(heap, pos, f, size, j,
+                                              cand + h_scale * math.hypot(jx - gx, jy - gy))
+    return parent, g, expanded, rejected
+
+
+@njit(cache=True)
+def trace_path(parent, start, goal):
+    """Nodes from ``start`` to ``goal`` following ``parent`` (empty when not connected)."""
+    count = 1
+    k = goal
+    while k != start:
+        k = parent[k]
+        if k < 0:
+            return np.empty(0, dtype=np.int64)
+        count += 1
+    out = np.empty(count, dtype=np.int64)
+    k = goal
+    for idx in range(count - 1, -1, -1):
+        out[idx] = k
+        if idx > 0:
+            k = parent[k]
+    return out
+
+
+@njit(cache=True)
+def path_edges(nbr, nodes):
+    """Direction index of each step of a node path (-1 where two nodes are not neighbours)."""
+    m = nodes.shape[0]
+    dirs = np.full(max(m - 1, 0), -1, dtype=np.int64)
+    for k in range(m - 1):
+        i = nodes[k]
+        for d in range(nbr.shape[1]):
+            if nbr[i, d] == nodes[k + 1]:
+                dirs[k] = d
+                break
+    return dirs
+
+
+@njit(cache=True)
+def greedy_descent(nbr, cost, h, start, goal, max_nodes):
+    """Follow ``argmin_j c_ij + h_j`` from ``start``: an optimal path when ``h`` is the exact
+    cost-to-go. Returns the nodes (empty if the goal is not reached within ``max_nodes``)."""
+    out = np.empty(max_nodes, dtype=np.int64)
+    cur = start
+    out[0] = cur
+    m = 1
+    while cur != goal:
+        if m >= max_nodes:
+            return out[:0]
+        best = INF
+        pick = -1
+        for d in range(nbr.shape[1]):
+            j = nbr[cur, d]
+            if j >= 0:
+                v = cost[cur, d] + h[j]
+                if v < best:
+                    best = v
+                    pick = j
+        if pick < 0 or not best < INF:
+            return out[:0]
+        cur = pick
+        out[m] = cur
+        m += 1
+    return out[:m]

@@ -1,0 +1,140 @@
+"""GDGACO (Algorithm 2 of the paper): the colony loop around the kernels of ``_aco_kernels``.
+
+Two modes share the machinery (eq. 22 transition probability with n_j, eq. 25 deposit,
+evaporation ρ, eq. 18–21 gain applied by eq. 20 on every ant's trail):
+
+* ``paper``: η = 1/d_ij (eq. 23), progress by the straight-line distances of eq. 11, deposit as
+  eq. 25 (normalised), pheromone bounded below only (the gain may subtract more than there is).
+* ``default``: progress and η from the exact cost-to-go field of the problem (one reverse
+  Dijkstra from the goal, cached on the problem and shared by in-flight re-plans), deposit scaled
+  by the ant's quality, the best-so-far ant deposits too (elitist), pheromone in
+  [tau_min, tau_max].
+
+Termination: iteration budget, time budget, ``stall_iterations`` without improvement, or the
+best path reaching the cost-to-go lower bound ("the shortest path is obtained").
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+from gdgaco_mav.config import PlannerParams
+from gdgaco_mav.plan import _aco_kernels as ak
+from gdgaco_mav.plan import _graph_kernels as gk
+from gdgaco_mav.plan.problem import Problem
+from gdgaco_mav.plan.result import PlanResult, PlanStatus, empty_result, path_result
+
+log = logging.getLogger(__name__)
+
+#: an ant gives up after this many steps per grid side (rows + cols), at least ``_MIN_STEPS``
+_STEPS_PER_SIDE = 4
+_MIN_STEPS = 256
+
+
+def _initial_pheromone(problem: Problem, params: PlannerParams, warm, tau_min: float, tau_max: float) -> np.ndarray:
+    shape = problem.nbr.shape
+    if warm is not None and warm.pheromone is not None:
+        if warm.pheromone.shape == shape:
+            return np.clip(warm.pheromone.astype(np.float32), tau_min, tau_max)
+        log.warning("warm start ignored: pheromone shape %s does not match the graph %s",
+                    warm.pheromone.shape, shape)
+    return np.full(shape, params.tau0, dtype=np.float32)
+
+
+def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_start: PlanResult | None,
+                time_budget_s: float, t_start: float) -> PlanResult:
+    rng = np.random.default_rng(seed)
+    h = problem.cost_to_go()
+    lower_bound = float(h[problem.start])
+    if not math.isfinite(lower_bound):
+        return empty_result(status=PlanStatus.NO_PATH, reason="goal_unreachable", planner="gdgaco", seed=seed,
+                            problem=problem, plan_time_s=time.perf_counter() - t_start)
+    paper = params.mode == "paper"
+    mode = ak.MODE_PAPER if paper else ak.MODE_DEFAULT
+    tau_min = params.tau_min
+    tau_max = math.inf if paper else params.tau_max
+    elite_weight = 0.0 if paper else params.elite_weight
+    t = problem.terrain
+    ny, nx = t.shape
+    n, _deg = problem.nbr.shape
+    max_nodes = max(_MIN_STEPS, _STEPS_PER_SIDE * (ny + nx) * problem.n_layers)
+    if not paper:
+        greedy = gk.greedy_descent(problem.nbr, problem.cost, h, problem.start, problem.goal, n)
+        max_nodes = max(max_nodes, 3 * len(greedy))
+    max_nodes = min(max_nodes, n)
+
+    tau = _initial_pheromone(problem, params, warm_start, tau_min, min(tau_max, 3.4e38))
+    last = np.zeros(n, dtype=np.int32)
+    decay = (1.0 - params.rho) ** np.arange(params.iterations + 2, dtype=np.float64)
+    stamp = np.zeros(n, dtype=np.int32)
+    ants = params.ants
+    trails = np.zeros((ants, max_nodes), dtype=np.int32)
+    trail_dirs = np.zeros((ants, max_nodes), dtype=np.int32)
+    trail_len = np.zeros(ants, dtype=np.int64)
+    reached = np.zeros(ants, dtype=np.bool_)
+    ant_cost = np.zeros(ants)
+    ant_len = np.zeros(ants)
+    ant_energy = np.zeros(ants)
+    rng_state = np.array([rng.integers(1, 2 ** 63 - 1)], dtype=np.uint64)
+    goal_xyz = problem.xyz_of(np.array([problem.goal]))[0].astype(np.float64)
+    d_ref = float(t.resolution_m)
+    e_ref = problem.e_ref_j_m * d_ref
+    obs_weight = params.g1 / params.g2 if params.g2 > 0 else 1.0
+
+    best_cost = math.inf
+    best_trail = np.zeros(0, dtype=np.int32)
+    best_dirs = np.zeros(0, dtype=np.int32)
+    history: list[tuple[float, float]] = []
+    stall = 0
+    it = 0
+    stop = "iterations"
+    for it in range(1, params.iterations + 1):
+        gk_args = (problem.nbr, problem.cost, problem.length_m, problem.energy_j, problem.deg_count, h,
+                   tau, last, it, decay, tau_min, problem.start, problem.goal, mode, params.alpha, params.beta,
+                   nx, problem.n_layers, t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m,
+                   problem.moving, problem.separation_m, problem.speed_m_s, problem.start_time_s,
+                   rng_state, stamp, 1 + (it - 1) * ants, trails, trail_dirs, trail_len, reached,
+                   ant_cost, ant_len, ant_energy)
+        ak.construct_ants(*gk_args)
+        improved = False
+        if reached.any():
+            costs = np.where(reached, ant_cost, np.inf)
+            k = int(np.argmin(costs))
+            if costs[k] < best_cost - 1e-12 * max(1.0, abs(best_cost) if math.isfinite(best_cost) else 1.0):
+                best_cost = float(costs[k])
+                m = int(trail_len[k])
+                best_trail = trails[k, :m].copy()
+                best_dirs = trail_dirs[k, :m - 1].copy()
+                improved = True
+        ak.update_pheromone(problem.nbr, problem.cost, problem.length_m, problem.energy_j, h, problem.clearance_m,
+                            tau, last, it, decay, tau_min, tau_max, params.rho, params.gain_lambda, params.gain,
+                            mode, trails, trail_dirs, trail_len, reached, ant_cost, lower_bound, d_ref, e_ref,
+                            problem.separation_m, obs_weight, nx, problem.n_layers, t.x_min_m, t.y_max_m,
+                            t.resolution_m, problem.node_z_m, goal_xyz, problem.goal,
+                            best_trail, best_dirs, len(best_trail), elite_weight)
+        elapsed = time.perf_counter() - t_start
+        history.append((best_cost, elapsed))
+        stall = 0 if improved else stall + 1
+        if best_cost <= lower_bound * (1.0 + 1e-9) + 1e-12:
+            stop = "optimum"
+            break
+        if math.isfinite(best_cost) and stall >= params.stall_iterations:
+            stop = "stall"
+            break
+        if elapsed >= time_budget_s:
+            stop = "time"
+            break
+    pheromone = ak.materialise(tau, last, it, decay, tau_min)
+    elapsed = time.perf_counter() - t_start
+    log.debug("gdgaco: %d iterations, stop=%s, best=%.3f, bound=%.3f", it, stop, best_cost, lower_bound)
+    if not math.isfinite(best_cost):
+        return empty_result(status=PlanStatus.NO_PATH, reason="budget_out", planner="gdgaco", seed=seed,
+                            problem=problem, plan_time_s=elapsed, iterations=it, history=history,
+                            pheromone=pheromone)
+    status = PlanStatus.EXACT if stop == "optimum" else PlanStatus.APPROXIMATE
+    return path_result(problem, best_trail.astype(np.int64), status=status, planner="gdgaco", seed=seed,
+                       plan_time_s=elapsed, iterations=it, history=history, pheromone=pheromone)

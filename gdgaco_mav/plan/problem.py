@@ -1,0 +1,326 @@
+"""The planning problem: the graph, its costs, the start, the goal and the obstacles.
+
+Ground (``profile.vehicle.kind == "ground"``): one node per terrain cell, 8-connected. An edge
+i→j has the surface length of eq. 3/16/24 ``d_ij = sqrt(pd² + (z_j − z_i)²)``, the grade
+``atan(eq. 4)`` and the energy of the ground power model (eq. 5–9) at cruise speed. A cell is
+not traversable outside the slope band of §3.3.1 (:func:`gdgaco_mav.geo.slope.traversable_mask`)
+or within ``radius + clearance`` of a static obstacle.
+
+Air: ``layers`` altitude layers per cell at heights above ground evenly spaced from
+``air.min_agl_m`` to ``air.max_agl_m`` (terrain following), 26-connected. A diagonal edge is
+removed when its midpoint passes below ``min_agl_m`` over the bilinear terrain of its 2×2 cells;
+a node is blocked within ``radius + clearance`` of a static obstacle (rasterised directly with
+``static_signed_distance`` on the node centres).
+
+Edge cost (the objective of eq. 13, made additive along the path, see ``docs/algorithm.md``)::
+
+    c_ij = G2 · ((1 − w) · d_ij + w · E_ij / e_ref) + G1 · d_ij · min(1, sep / clearance_j)
+
+with ``w = energy_weight``, ``e_ref`` the energy per metre on flat ground / in level flight at
+cruise speed (so both target-seeking terms are in metres), ``sep = radius + clearance`` and
+``clearance_j`` the signed distance of node j to the nearest static obstacle (eq. 10).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from gdgaco_mav.config import PlannerParams, VehicleProfile
+from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
+from gdgaco_mav.errors import InvalidProblemError
+from gdgaco_mav.geo.slope import traversable_mask
+from gdgaco_mav.geo.terrain import Terrain
+from gdgaco_mav.plan import _graph_kernels as gk
+from gdgaco_mav.world.obstacles import MovingObstacle, Obstacle, static_signed_distance
+
+log = logging.getLogger(__name__)
+
+#: ground neighbour offsets (drow, dcol, dlayer); opposite of d is 7 - d
+GROUND_DIRS = np.array([(-1, -1, 0), (-1, 0, 0), (-1, 1, 0), (0, -1, 0),
+                        (0, 1, 0), (1, -1, 0), (1, 0, 0), (1, 1, 0)], dtype=np.int64)
+#: air neighbour offsets: all 26 non-zero (drow, dcol, dlayer) in {-1, 0, 1}³
+AIR_DIRS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
+                     if (a, b, c) != (0, 0, 0)], dtype=np.int64)
+#: largest graph (nodes × degree) build_problem accepts (about 20 bytes per edge slot)
+MAX_EDGE_SLOTS = 16_000_000
+
+
+def _opposites(dirs: np.ndarray) -> np.ndarray:
+    index = {tuple(v): k for k, v in enumerate(dirs.tolist())}
+    return np.array([index[tuple((-dirs[k]).tolist())] for k in range(len(dirs))], dtype=np.int64)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Problem:
+    """A planning problem on a fixed-degree graph (see the module docstring).
+
+    Build it with :func:`build_problem`; :meth:`with_start` re-targets the same graph from a
+    new start (in-flight re-plans) without rebuilding it.
+    """
+
+    terrain: Terrain
+    profile: VehicleProfile
+    params: PlannerParams
+    kind: str  #: "ground" or "air"
+    n_layers: int
+    layers_agl_m: np.ndarray  #: (L,) heights above ground of the layers (ground: [0])
+    start: int  #: node id
+    goal: int
+    start_xy: tuple[float, float]
+    goal_xy: tuple[float, float]
+    start_time_s: float
+    nbr: np.ndarray = field(repr=False)  #: (n, D) int32 neighbour node id or -1
+    cost: np.ndarray = field(repr=False)  #: (n, D) float64 edge objective, +inf where no edge
+    length_m: np.ndarray = field(repr=False)  #: (n, D) float32 surface/flight length (eq. 3)
+    energy_j: np.ndarray = field(repr=False)  #: (n, D) float32 edge energy (eq. 9)
+    opp: np.ndarray = field(repr=False)  #: (D,) index of the opposite direction
+    dirs: np.ndarray = field(repr=False)  #: (D, 3) offsets (drow, dcol, dlayer)
+    deg_count: np.ndarray = field(repr=False)  #: (n,) number of allowed neighbours
+    node_z_m: np.ndarray = field(repr=False)  #: (n,) float64 altitude AMSL of every node
+    clearance_m: np.ndarray = field(repr=False)  #: (n,) float64 static signed distance (inf: none)
+    traversable: np.ndarray = field(repr=False)  #: (n,) bool
+    static_obstacles: tuple = ()
+    moving_obstacles: tuple[MovingObstacle, ...] = ()
+    moving: np.ndarray = field(default_factory=lambda: np.zeros((0, 9)), repr=False)  #: (m, 9)
+    separation_m: float = 0.0  #: vehicle radius + clearance
+    speed_m_s: float = 1.0  #: cruise speed
+    e_ref_j_m: float = 1.0  #: energy per metre on the flat / level at cruise speed
+    _cache: dict = field(default_factory=dict, repr=False)  #: cost-to-go fields per goal
+
+    # --- shape helpers ----------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return int(self.nbr.shape[0])
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        return self.terrain.shape
+
+    def node_of(self, row: int, col: int, layer: int = 0) -> int:
+        return (row * self.terrain.shape[1] + col) * self.n_layers + layer
+
+    def cells_of(self, nodes: np.ndarray) -> np.ndarray:
+        """(n, 2) [row, col] on the ground, (n, 3) [row, col, layer] in the air."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        nx = self.terrain.shape[1]
+        cell = nodes // self.n_layers
+        rows, cols = cell // nx, cell % nx
+        if self.kind == "ground":
+            return np.stack([rows, cols], axis=1)
+        return np.stack([rows, cols, nodes % self.n_layers], axis=1)
+
+    def xyz_of(self, nodes: np.ndarray) -> np.ndarray:
+        cells = self.cells_of(nodes)
+        x, y = self.terrain.cell_center_xy(cells[:, 0], cells[:, 1])
+        return np.stack([np.asarray(x, float), np.asarray(y, float), self.node_z_m[np.asarray(nodes, np.int64)]], axis=1)
+
+    @property
+    def start_cell(self) -> tuple[int, ...]:
+        return tuple(int(v) for v in self.cells_of(np.array([self.start]))[0])
+
+    @property
+    def goal_cell(self) -> tuple[int, ...]:
+        return tuple(int(v) for v in self.cells_of(np.array([self.goal]))[0])
+
+    def cost_to_go(self) -> np.ndarray:
+        """Exact cost-to-go to the goal over the static graph (reverse Dijkstra, cached)."""
+        h = self._cache.get(("h", self.goal))
+        if h is None:
+            h = gk.cost_to_go(self.nbr, self.cost, self.opp, self.goal)
+            self._cache[("h", self.goal)] = h
+        return h
+
+    def with_start(self, start_xy: tuple[float, float], *, start_time_s: float | None = None,
+                   moving_obstacles: Sequence[MovingObstacle] | None = None) -> "Problem":
+        """The same graph and goal from a new start (and optionally new moving obstacles).
+
+        Shares the graph arrays and the cached cost-to-go field, so an in-flight re-plan costs
+        only the colony's iterations.
+        """
+        start = _node_for(self.terrain, self.profile, self.layers_agl_m, start_xy, "start_xy")
+        changes: dict = dict(start=start, start_xy=(float(start_xy[0]), float(start_xy[1])))
+        if start_time_s is not None:
+            changes["start_time_s"] = float(start_time_s)
+        if moving_obstacles is not None:
+            mov = tuple(moving_obstacles)
+            changes["moving_obstacles"] = mov
+            changes["moving"] = _moving_array(mov)
+        return dataclasses.replace(self, **changes)
+
+
+# --- building -------------------------------------------------------------------------------
+def _moving_array(moving: Sequence[MovingObstacle]) -> np.ndarray:
+    rows = [(m.x_m, m.y_m, m.z_m, m.vx_m_s, m.vy_m_s, m.vz_m_s, m.radius_m, m.t0_s,
+             math.nan if m.height_m is None else m.height_m) for m in moving]
+    return np.array(rows, dtype=np.float64).reshape(len(rows), 9)
+
+
+def _check_xy(terrain: Terrain, xy, what: str) -> tuple[int, int]:
+    try:
+        x, y = float(xy[0]), float(xy[1])
+    except (TypeError, ValueError, IndexError):
+        raise InvalidProblemError(f"{what}: expected (x, y) in metres, got {xy!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InvalidProblemError(f"{what}: must be finite, got ({x}, {y})")
+    r, c = terrain.xy_to_cell(x, y)
+    r, c = int(r), int(c)
+    if not terrain.contains_cell(r, c):
+        x0, y0, x1, y1 = terrain.bounds_local
+        raise InvalidProblemError(f"{what} ({x:.1f}, {y:.1f}) m is outside the terrain grid "
+                                  f"(x {x0:.1f}..{x1:.1f}, y {y0:.1f}..{y1:.1f})")
+    return r, c
+
+
+def _cruise_layer(profile: VehicleProfile, layers_agl_m: np.ndarray) -> int:
+    if profile.air is None:
+        return 0
+    return int(np.argmin(np.abs(layers_agl_m - profile.air.cruise_agl_m)))
+
+
+def _node_for(terrain: Terrain, profile: VehicleProfile, layers_agl_m: np.ndarray, xy, what: str) -> int:
+    r, c = _check_xy(terrain, xy, what)
+    n_layers = len(layers_agl_m)
+    return (r * terrain.shape[1] + c) * n_layers + (_cruise_layer(profile, layers_agl_m) if profile.is_air else 0)
+
+
+def _neighbours(ny: int, nx: int, n_layers: int, dirs: np.ndarray) -> np.ndarray:
+    """(n, D) int32 neighbour ids on the grid (-1 off the grid)."""
+    rr, cc, ll = np.meshgrid(np.arange(ny), np.arange(nx), np.arange(n_layers), indexing="ij")
+    rr, cc, ll = rr.ravel(), cc.ravel(), ll.ravel()
+    nbr = np.empty((rr.size, len(dirs)), dtype=np.int32)
+    for d, (dr, dc, dl) in enumerate(dirs.tolist()):
+        r2, c2, l2 = rr + dr, cc + dc, ll + dl
+        ok = (r2 >= 0) & (r2 < ny) & (c2 >= 0) & (c2 < nx) & (l2 >= 0) & (l2 < n_layers)
+        nbr[:, d] = np.where(ok, (r2 * nx + c2) * n_layers + l2, -1)
+    return nbr
+
+
+def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[float, float],
+                  goal_xy: tuple[float, float], *, obstacles: Sequence[Obstacle] = (),
+                  start_time_s: float = 0.0, params: PlannerParams | None = None) -> Problem:
+    """Build the graph and costs of a planning problem (see the module docstring).
+
+    Raises :class:`InvalidProblemError` for a start or goal outside the grid, a NaN in the
+    terrain, invalid parameters or a graph too large for memory. A start or goal that is not
+    traversable is *not* an error here: :func:`plan` reports it as ``NO_PATH`` with a reason.
+    """
+    params = params if params is not None else PlannerParams()
+    if not isinstance(params, PlannerParams):
+        raise InvalidProblemError(f"params: expected PlannerParams, got {type(params).__name__}")
+    if params.ants < 1 or params.iterations < 1:
+        raise InvalidProblemError(f"params: ants and iterations must be >= 1, got ants={params.ants}, "
+                                  f"iterations={params.iterations}")
+    elev = np.asarray(terrain.elevation_m)
+    if not np.isfinite(elev).all():
+        bad = np.argwhere(~np.isfinite(elev))[0]
+        raise InvalidProblemError(f"terrain: elevation holds NaN/inf (first at row {bad[0]}, col {bad[1]})")
+    if not math.isfinite(start_time_s):
+        raise InvalidProblemError(f"start_time_s: must be finite, got {start_time_s!r}")
+    _check_xy(terrain, start_xy, "start_xy")
+    _check_xy(terrain, goal_xy, "goal_xy")
+    static = tuple(o for o in obstacles if not isinstance(o, MovingObstacle))
+    moving = tuple(o for o in obstacles if isinstance(o, MovingObstacle))
+    veh = profile.vehicle
+    sep = float(veh.radius_m + veh.clearance_m)
+    ny, nx = terrain.shape
+    res = float(terrain.resolution_m)
+    z_cells = elev.astype(np.float64).ravel()
+
+    if profile.is_air:
+        air = profile.air
+        n_layers = int(air.layers)
+        layers = np.linspace(air.min_agl_m, air.max_agl_m, n_layers) if n_layers > 1 else np.array([air.cruise_agl_m])
+        dirs = AIR_DIRS
+    else:
+        n_layers = 1
+        layers = np.zeros(1)
+        dirs = GROUND_DIRS
+    n = ny * nx * n_layers
+    if n * len(dirs) > MAX_EDGE_SLOTS:
+        raise InvalidProblemError(
+            f"terrain: a {ny}x{nx}x{n_layers} {'air' if profile.is_air else 'ground'} graph has "
+            f"{n * len(dirs):,} edge slots (limit {MAX_EDGE_SLOTS:,}); plan on a smaller window")
+
+    node_z = (z_cells[:, None] + layers[None, :]).ravel()
+    # static obstacle clearance (eq. 10) on node centres
+    if static:
+        rr, cc = np.divmod(np.arange(ny * nx), nx)
+        xs, ys = terrain.cell_center_xy(rr, cc)
+        xs = np.repeat(np.asarray(xs, float), n_layers)
+        ys = np.repeat(np.asarray(ys, float), n_layers)
+        clearance = np.asarray(static_signed_distance(static, xs, ys, node_z), dtype=np.float64)
+    else:
+        clearance = np.full(n, np.inf)
+    if profile.is_air:
+        traversable = clearance >= sep
+    else:
+        traversable = traversable_mask(terrain, veh).ravel() & (clearance >= sep)
+
+    nbr = _neighbours(ny, nx, n_layers, dirs)
+    n_dirs = len(dirs)
+    speed = float(veh.cruise_speed_m_s)
+    w = params.energy_weight
+    cost = np.empty((n, n_dirs), dtype=np.float64)
+    length32 = np.empty((n, n_dirs), dtype=np.float32)
+    energy32 = np.empty((n, n_dirs), dtype=np.float32)
+    phi = (np.where(np.isfinite(clearance), np.minimum(1.0, sep / np.maximum(clearance, 1e-9)), 0.0)
+           if static else None)
+    if profile.is_air:
+        air = profile.air
+        mr = dict(speed_m_s=speed, climb_rate_m_s=air.climb_rate_m_s, descent_rate_m_s=air.descent_rate_m_s,
+                  mass_kg=veh.mass_kg, params=profile.multirotor_energy)
+        e_ref = float(multirotor_edge_energy_j(1.0, 0.0, **mr))
+        cell = np.arange(n) // n_layers
+        r0, c0 = np.divmod(cell, nx)
+    else:
+        gp = dict(speed_m_s=speed, mass_kg=veh.mass_kg, params=profile.ground_energy)
+        e_ref = float(ground_edge_energy_j(1.0, 0.0, **gp))
+    if not e_ref > 0:
+        e_ref = 1.0
+    for d in range(n_dirs):
+        dr, dc, _dl = (int(v) for v in dirs[d])
+        col = nbr[:, d]
+        valid = col >= 0
+        safe = np.where(valid, col, 0)
+        valid &= traversable & traversable[safe]
+        planar = res * math.hypot(dr, dc)
+        dz = node_z[safe] - node_z
+        length = np.sqrt(planar * planar + dz * dz)
+        if profile.is_air:
+            if dr != 0 and dc != 0:
+                # the midpoint of a diagonal over the bilinear terrain of its 2x2 cells
+                ra = np.clip(r0 + dr, 0, ny - 1)
+                ca = np.clip(c0 + dc, 0, nx - 1)
+                h4 = (z_cells[cell] + z_cells[ra * nx + ca] + z_cells[r0 * nx + ca] + z_cells[ra * nx + c0]) / 4.0
+                valid &= 0.5 * (node_z + node_z[safe]) - h4 >= profile.air.min_agl_m - 1e-9
+            energy = np.asarray(multirotor_edge_energy_j(planar, dz, **mr), dtype=np.float64)
+        else:
+            energy = np.asarray(ground_edge_energy_j(length, np.arctan2(dz, planar), **gp), dtype=np.float64)
+        c = params.g2 * ((1.0 - w) * length + w * np.maximum(energy, 0.0) / e_ref)
+        if phi is not None:
+            c += params.g1 * length * phi[safe]
+        c = np.maximum(c, 1e-9 * length)
+        c[~valid] = np.inf
+        col[~valid] = -1
+        cost[:, d] = c
+        length32[:, d] = length
+        energy32[:, d] = energy
+    deg_count = (nbr >= 0).sum(axis=1).astype(np.int32)
+
+    start = _node_for(terrain, profile, layers, start_xy, "start_xy")
+    goal = _node_for(terrain, profile, layers, goal_xy, "goal_xy")
+    return Problem(
+        terrain=terrain, profile=profile, params=params, kind="air" if profile.is_air else "ground",
+        n_layers=n_layers, layers_agl_m=layers, start=start, goal=goal,
+        start_xy=(float(start_xy[0]), float(start_xy[1])), goal_xy=(float(goal_xy[0]), float(goal_xy[1])),
+        start_time_s=float(start_time_s), nbr=nbr, cost=cost, length_m=length32, energy_j=energy32,
+        opp=_opposites(dirs), dirs=dirs, deg_count=deg_count, node_z_m=node_z,
+        clearance_m=clearance, traversable=traversable, static_obstacles=static,
+        moving_obstacles=moving, moving=_moving_array(moving), separation_m=sep, speed_m_s=speed,
+        e_ref_j_m=e_ref)

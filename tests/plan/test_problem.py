@@ -1,0 +1,137 @@
+"""The planning problem: graph, edge lengths (eq. 3), energy (eq. 5-9), traversability, obstacles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gdgaco_mav.config import PlannerParams
+from gdgaco_mav.energy.models import ground_edge_energy_j
+from gdgaco_mav.errors import InvalidProblemError
+from gdgaco_mav.plan import build_problem
+from gdgaco_mav.plan.problem import AIR_DIRS, GROUND_DIRS
+from gdgaco_mav.world.obstacles import Cylinder, MovingObstacle
+
+
+def test_ground_edges__length_is_surface_distance_and_energy_from_the_model(terrain_of, xy_of, ugv):
+    z = np.array([[0.0, 3.0, 0.0], [1.0, 2.0, 4.0], [0.0, 0.0, 0.0]])
+    t = terrain_of(z, res=30.0)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 2, 2))
+    i = p.node_of(1, 1)
+    for d, (dr, dc, _) in enumerate(GROUND_DIRS.tolist()):
+        j = p.node_of(1 + dr, 1 + dc)
+        assert p.nbr[i, d] == j
+        planar = 30.0 * math.hypot(dr, dc)
+        dz = z[1 + dr, 1 + dc] - z[1, 1]
+        assert p.length_m[i, d] == pytest.approx(math.sqrt(planar ** 2 + dz ** 2), rel=1e-6)
+        e = ground_edge_energy_j(math.sqrt(planar ** 2 + dz ** 2), math.atan2(dz, planar), speed_m_s=1.5,
+                                 mass_kg=ugv.vehicle.mass_kg, params=ugv.ground_energy)
+        assert p.energy_j[i, d] == pytest.approx(e, rel=1e-5)
+
+
+def test_graph__is_symmetric_and_costs_positive(hills_terrain, xy_of, ugv):
+    t = hills_terrain(12, seed=3)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 11, 11))
+    for i in range(p.n_nodes):
+        for d in range(p.nbr.shape[1]):
+            j = p.nbr[i, d]
+            if j >= 0:
+                assert p.nbr[j, p.opp[d]] == i
+                assert 0 < p.cost[i, d] < math.inf
+            else:
+                assert p.cost[i, d] == math.inf
+
+
+def test_cells_outside_the_slope_band__are_not_traversable(terrain_of, xy_of, ugv):
+    z = np.zeros((6, 6))
+    z[3, 3] = 30.0  # 45 degrees to every neighbour at 30 m resolution
+    t = terrain_of(z)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 5, 0))
+    trav = p.traversable.reshape(6, 6)
+    assert not trav[3, 3] and not trav[2, 2] and not trav[4, 4]
+    assert trav[0, 0] and trav[5, 0]
+    assert (p.nbr[p.node_of(2, 2)] == -1).all()
+
+
+def test_static_obstacle__blocks_cells_within_radius_plus_vehicle_separation(terrain_of, xy_of, ugv):
+    t = terrain_of(np.zeros((20, 20)), res=10.0)
+    cyl = Cylinder(x_m=100.0, y_m=100.0, radius_m=20.0)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 19, 19), obstacles=[cyl])
+    sep = ugv.vehicle.radius_m + ugv.vehicle.clearance_m
+    rows, cols = np.divmod(np.arange(400), 20)
+    x, y = t.cell_center_xy(rows, cols)
+    dist = np.hypot(x - 100.0, y - 100.0) - 20.0
+    np.testing.assert_array_equal(p.traversable, dist >= sep)
+    np.testing.assert_allclose(p.clearance_m, dist, atol=1e-9)
+
+
+def test_moving_obstacles__are_kept_apart_from_the_static_graph(terrain_of, xy_of, ugv):
+    t = terrain_of(np.zeros((10, 10)))
+    mov = MovingObstacle(id="a", x_m=50.0, y_m=50.0, z_m=0.0, vx_m_s=1.0, vy_m_s=0.0, radius_m=5.0)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 9, 9), obstacles=[mov])
+    assert p.traversable.all()
+    assert p.moving.shape == (1, 9) and p.moving[0, 3] == 1.0 and math.isnan(p.moving[0, 8])
+
+
+@pytest.mark.parametrize("xy,what", [((-5.0, 10.0), "start_xy"), ((10.0, 1e6), "start_xy")])
+def test_start_outside_the_grid__raises_naming_the_argument(terrain_of, xy_of, ugv, xy, what):
+    t = terrain_of(np.zeros((5, 5)))
+    with pytest.raises(InvalidProblemError, match=what):
+        build_problem(t, ugv, xy, xy_of(t, 1, 1))
+
+
+def test_goal_outside_the_grid__raises(terrain_of, xy_of, ugv):
+    t = terrain_of(np.zeros((5, 5)))
+    with pytest.raises(InvalidProblemError, match="goal_xy"):
+        build_problem(t, ugv, xy_of(t, 1, 1), (float("nan"), 3.0))
+
+
+def test_nan_in_terrain__raises(terrain_of, xy_of, ugv):
+    t = terrain_of(np.zeros((5, 5)))
+    t.elevation_m[2, 3] = np.nan  # corrupted after construction
+    with pytest.raises(InvalidProblemError, match="row 2, col 3"):
+        build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 4, 4))
+
+
+def test_zero_ants__raises(terrain_of, xy_of, ugv):
+    t = terrain_of(np.zeros((5, 5)))
+    params = PlannerParams()
+    object.__setattr__(params, "ants", 0)  # bypassing the dataclass's own validation
+    with pytest.raises(InvalidProblemError, match="ants"):
+        build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 4, 4), params=params)
+
+
+def test_air_problem__has_layers_above_terrain_and_26_neighbours(hills_terrain, xy_of, copter):
+    t = hills_terrain(8, seed=1)
+    p = build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 7, 7))
+    air = copter.air
+    assert p.kind == "air" and p.n_layers == air.layers and p.nbr.shape == (8 * 8 * air.layers, 26)
+    np.testing.assert_allclose(p.layers_agl_m, np.linspace(air.min_agl_m, air.max_agl_m, air.layers))
+    assert len(AIR_DIRS) == 26
+    cell = p.cells_of(np.array([p.node_of(3, 4, 2)]))[0]
+    assert tuple(cell) == (3, 4, 2)
+    assert p.node_z_m[p.node_of(3, 4, 2)] == pytest.approx(t.elevation_m[3, 4] + p.layers_agl_m[2])
+    cruise_layer = int(np.argmin(np.abs(p.layers_agl_m - air.cruise_agl_m)))
+    assert p.start_cell == (0, 0, cruise_layer)
+
+
+def test_air_diagonal_over_a_ridge_corner__is_removed_when_midpoint_too_low(terrain_of, xy_of, copter):
+    z = np.zeros((2, 2))
+    z[0, 1] = z[1, 0] = 200.0  # the diagonal (0,0)-(1,1) passes between two high cells
+    t = terrain_of(z)
+    p = build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 1, 1))
+    d = next(k for k, v in enumerate(p.dirs.tolist()) if v == [1, 1, 0])
+    assert p.nbr[p.node_of(0, 0, 0), d] == -1  # mid 20 m AGL vs 100 m mean of the 2x2 block
+    d_up = next(k for k, v in enumerate(p.dirs.tolist()) if v == [0, 1, 0])
+    assert p.nbr[p.node_of(0, 0, 0), d_up] == p.node_of(0, 1, 0)
+
+
+def test_with_start__shares_the_graph_and_the_cost_to_go(hills_terrain, xy_of, ugv):
+    t = hills_terrain(15, seed=2)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 14, 14))
+    h = p.cost_to_go()
+    q = p.with_start(xy_of(t, 5, 6), start_time_s=12.0)
+    assert q.start == p.node_of(5, 6) and q.start_time_s == 12.0
+    assert q.nbr is p.nbr and q.cost_to_go() is h
