@@ -1,0 +1,341 @@
+"""The fake autopilot on a real socket: a thin shell around :class:`sitl_tests.mock_core.AutopilotCore`.
+
+Run it::
+
+    python -m sitl_tests.mock_autopilot --listen tcp:127.0.0.1:5760 \
+        --scenario config/scenarios/taunus_copter_traffic.toml [--autopilot ardupilot|px4] \
+        [--speedup N] [--truth OUT.jsonl] [--faults drop_rx=0.2,drop_tx=0.2,nack=3:1,interferer=1]
+
+or start it from a test (free port, clean shutdown)::
+
+    with MockAutopilot.from_scenario(None, listen="tcp:127.0.0.1:0") as ap:
+        conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{ap.port}")
+
+Listen forms: ``tcp:HOST:PORT`` (a TCP server; every client gets every message, like a router),
+``udpin:HOST:PORT`` (bind; answers go to every peer heard from), ``udpout:HOST:PORT`` (send to a
+ground station listening there, e.g. MAVSDK's ``udpin://``). Port 0 picks a free port (``.port``).
+Without ``--scenario`` the vehicle (``--vehicle``, default copter) sits at the centre of the
+terrain shipped in ``gdgaco_mav/data`` and there is no traffic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import selectors
+import socket
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from gdgaco_mav.link.mavlink import mavlink
+from sitl_tests.mock_core import AutopilotCore, TrafficSource, build_core
+from sitl_tests.mock_faults import FaultConfig, FaultyWire
+from sitl_tests.mock_vehicle import terrain_ground
+
+log = logging.getLogger(__name__)
+
+SAMPLE_TERRAIN = Path(__file__).resolve().parents[1] / "gdgaco_mav" / "data" / "taunus_srtm3_N50E008_crop.tif"
+
+
+class TruthWriter:
+    """Writes truth records as JSON lines (one per record, flushed)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._f = open(self.path, "w", encoding="utf-8")
+        self._lock = threading.Lock()
+
+    def __call__(self, record: dict) -> None:
+        with self._lock:
+            if not self._f.closed:
+                self._f.write(json.dumps(record) + "\n")
+                self._f.flush()
+
+    def close(self) -> None:
+        with self._lock:
+            self._f.close()
+
+
+def build_world_core(scenario: str | Path | None, *, autopilot: str = "ardupilot", vehicle: str = "copter",
+                     speedup: float = 1.0, ekf_delay_s: float = 2.0, faults: FaultConfig | None = None,
+                     truth_sink: Callable[[dict], None] | None = None, seed: int | None = None) -> AutopilotCore:
+    """An :class:`AutopilotCore` for a scenario file, or for the shipped terrain without one."""
+    faults = faults or FaultConfig()
+    if scenario is not None:
+        from gdgaco_mav.sim.scenario import load_scenario
+
+        world = load_scenario(scenario).materialise(seed=seed)
+        terrain, profile, home_xy = world.terrain, world.profile, world.start_xy
+        traffic = TrafficSource(traffic_at=world.traffic_at, moving_obstacles=world.moving_obstacles)
+    else:
+        from gdgaco_mav.config import load_vehicle
+        from gdgaco_mav.geo.dem import load_terrain
+
+        terrain = load_terrain(SAMPLE_TERRAIN)
+        profile = load_vehicle(vehicle)
+        x0, y0, x1, y1 = terrain.bounds_local
+        home_xy = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
+        traffic = None
+    return build_core(profile=profile, frame=terrain.frame, home_xy=home_xy,
+                      ground_height=terrain_ground(terrain), autopilot=autopilot,  # type: ignore[arg-type]
+                      traffic=traffic, speedup=speedup, ekf_delay_s=ekf_delay_s, nacks=faults.nack,
+                      interferer=faults.interferer, truth_sink=truth_sink)
+
+
+class _Peer:
+    def __init__(self, system_id: int) -> None:
+        self.codec = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=1)
+        self.codec.robust_parsing = True
+
+
+class MockAutopilot:
+    """Runs an :class:`AutopilotCore` on a socket in a background thread."""
+
+    def __init__(self, core: AutopilotCore, *, listen: str = "tcp:127.0.0.1:0", faults: FaultConfig | None = None,
+                 clock: Callable[[], float] = time.monotonic, tick_s: float = 0.005,
+                 on_close: Callable[[], None] | None = None) -> None:
+        self.core = core
+        self.listen = listen
+        self.faults = faults or FaultConfig()
+        self.wire = FaultyWire(self.faults, np.random.default_rng(self.faults.seed))
+        self.clock = clock
+        self.tick_s = tick_s
+        self._on_close = on_close
+        self._codecs = {cid: mavlink.MAVLink(None, srcSystem=core.system_id, srcComponent=cid)
+                        for cid in {core.component_id, core.adsb_component_id, 156}}
+        self._sel = selectors.DefaultSelector()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()  # guards core for callers that poke it from another thread
+        self._tcp_clients: dict[socket.socket, _Peer] = {}
+        self._udp_peers: dict[tuple, _Peer] = {}
+        self._udp: socket.socket | None = None
+        self._server: socket.socket | None = None
+        self.kind, host, port = self._parse(listen)
+        self.host = host
+        self.port = port
+        self.received: dict[str, int] = {}
+
+    @classmethod
+    def from_scenario(cls, scenario: str | Path | None, *, listen: str = "tcp:127.0.0.1:0",
+                      autopilot: str = "ardupilot", vehicle: str = "copter", speedup: float = 1.0,
+                      ekf_delay_s: float = 2.0, faults: FaultConfig | None = None,
+                      truth: str | Path | None = None) -> "MockAutopilot":
+        writer = TruthWriter(truth) if truth is not None else None
+        core = build_world_core(scenario, autopilot=autopilot, vehicle=vehicle, speedup=speedup,
+                                ekf_delay_s=ekf_delay_s, faults=faults, truth_sink=writer)
+        return cls(core, listen=listen, faults=faults, on_close=writer.close if writer else None)
+
+    @staticmethod
+    def _parse(listen: str) -> tuple[str, str, int]:
+        kind, _, rest = listen.partition(":")
+        host, _, port = rest.rpartition(":")
+        if kind == "udp":
+            kind = "udpin"
+        if kind not in ("tcp", "udpin", "udpout") or not host or not port.isdigit():
+            raise ValueError(f"--listen {listen!r}: expected tcp:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT")
+        return kind, host, int(port)
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> "MockAutopilot":
+        if self.kind == "tcp":
+            srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            srv.bind((self.host, self.port))
+            srv.listen(8)
+            srv.setblocking(False)
+            self.port = srv.getsockname()[1]
+            self._server = srv
+            self._sel.register(srv, selectors.EVENT_READ, "accept")
+        else:
+            udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            if self.kind == "udpin":
+                udp.bind((self.host, self.port))
+                self.port = udp.getsockname()[1]
+            else:
+                udp.bind(("127.0.0.1", 0))
+                self._udp_peers[(self.host, self.port)] = _Peer(self.core.system_id)
+            udp.setblocking(False)
+            self._udp = udp
+            self._sel.register(udp, selectors.EVENT_READ, "udp")
+        self._thread = threading.Thread(target=self._run, name=f"mock-autopilot:{self.port}", daemon=True)
+        self._thread.start()
+        log.info("fake %s autopilot listening on %s:%s:%d", self.core.autopilot, self.kind, self.host, self.port)
+        return self
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        for sock in list(self._tcp_clients) + [s for s in (self._server, self._udp) if s is not None]:
+            try:
+                self._sel.unregister(sock)
+            except (KeyError, ValueError):
+                pass
+            sock.close()
+        self._tcp_clients.clear()
+        self._sel.close()
+        if self._on_close is not None:
+            self._on_close()
+            self._on_close = None
+
+    def __enter__(self) -> "MockAutopilot":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def call(self, fn: Callable[[AutopilotCore], object]) -> object:
+        """Run ``fn(core)`` under the loop's lock (inspect or change the core from a test)."""
+        with self._lock:
+            return fn(self.core)
+
+    @property
+    def url(self) -> str:
+        """The pymavlink URL a ground station uses to reach this autopilot."""
+        return f"tcp:{self.host}:{self.port}" if self.kind == "tcp" else f"udpout:{self.host}:{self.port}"
+
+    # --- loop --------------------------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                for key, _ in self._sel.select(timeout=self.tick_s):
+                    if key.data == "accept":
+                        self._accept()
+                    elif key.data == "udp":
+                        self._read_udp()
+                    else:
+                        self._read_tcp(key.fileobj)
+                now = self.clock()
+                with self._lock:
+                    self._send(self.core.tick(now), now)
+                self._flush(now)
+        except Exception:  # pragma: no cover - a crash must be visible in the test log
+            log.exception("fake autopilot loop crashed")
+            raise
+
+    def _accept(self) -> None:
+        try:
+            conn, addr = self._server.accept()
+        except BlockingIOError:
+            return
+        conn.setblocking(False)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._tcp_clients[conn] = _Peer(self.core.system_id)
+        self._sel.register(conn, selectors.EVENT_READ, "tcp")
+        log.info("ground station connected from %s:%d", *addr)
+
+    def _read_tcp(self, conn: socket.socket) -> None:
+        try:
+            data = conn.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._sel.unregister(conn)
+            conn.close()
+            self._tcp_clients.pop(conn, None)
+            return
+        self._receive(self._tcp_clients[conn], data)
+
+    def _read_udp(self) -> None:
+        while True:
+            try:
+                data, addr = self._udp.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable from a peer that went away
+                return
+            peer = self._udp_peers.get(addr)
+            if peer is None:
+                peer = self._udp_peers[addr] = _Peer(self.core.system_id)
+            self._receive(peer, data)
+
+    def _receive(self, peer: _Peer, data: bytes) -> None:
+        msgs = peer.codec.parse_buffer(data) or []
+        now = self.clock()
+        for msg in msgs:
+            kind = msg.get_type()
+            if kind == "BAD_DATA" or msg.get_srcSystem() == self.core.system_id:
+                continue
+            if not self.wire.keep_incoming():
+                continue
+            self.received[kind] = self.received.get(kind, 0) + 1
+            if not self.core.is_for_me(msg):
+                continue
+            with self._lock:
+                out = self.core.handle(msg, msg.get_srcSystem(), msg.get_srcComponent(), now)
+            self._send(out, now)
+
+    def _send(self, out: list, now: float) -> None:
+        for compid, msg in out:
+            frame = msg.pack(self._codecs[compid])
+            self.wire.outgoing(bytes(frame), now)
+
+    def _flush(self, now: float) -> None:
+        frames = self.wire.due(now)
+        if not frames:
+            self.wire.flush_held(now)
+            return
+        data = b"".join(frames)
+        for conn in list(self._tcp_clients):
+            try:
+                conn.sendall(data)
+            except OSError:
+                self._sel.unregister(conn)
+                conn.close()
+                self._tcp_clients.pop(conn, None)
+        if self._udp is not None:
+            for addr in list(self._udp_peers):
+                for frame in frames:  # one datagram per frame, as autopilots do
+                    try:
+                        self._udp.sendto(frame, addr)
+                    except OSError:
+                        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sitl_tests.mock_autopilot", description=__doc__.split("\n")[0])
+    ap.add_argument("--listen", default="tcp:127.0.0.1:5760")
+    ap.add_argument("--scenario", default=None, help="scenario TOML (docs/scenarios.md)")
+    ap.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    ap.add_argument("--vehicle", default="copter", help="profile when no scenario is given (ugv, copter, path)")
+    ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall-clock second")
+    ap.add_argument("--ekf-delay", type=float, default=5.0, help="seconds before the EKF has an origin")
+    ap.add_argument("--truth", default=None, help="write true positions and separations as JSON lines")
+    ap.add_argument("--faults", default="", help="e.g. drop_rx=0.2,drop_tx=0.2,duplicate_tx=0.05,"
+                    "reorder_tx=0.05,delay_tx_s=0.02,corrupt_tx=0.01,nack=3:1,interferer=1,seed=7")
+    ap.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until ^C)")
+    ap.add_argument("--log-level", default="INFO")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        faults = FaultConfig.parse(args.faults)
+        autopilot = MockAutopilot.from_scenario(
+            args.scenario, listen=args.listen, autopilot=args.autopilot, vehicle=args.vehicle,
+            speedup=args.speedup, ekf_delay_s=args.ekf_delay, faults=faults, truth=args.truth)
+    except (ValueError, OSError) as exc:
+        print(f"mock_autopilot: {exc}", file=sys.stderr)
+        return 2
+    autopilot.start()
+    print(f"fake {args.autopilot} autopilot on {autopilot.kind}:{autopilot.host}:{autopilot.port}", flush=True)
+    try:
+        deadline = time.monotonic() + args.duration if args.duration > 0 else None
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        autopilot.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

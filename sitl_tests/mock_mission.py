@@ -1,0 +1,353 @@
+"""The mission-protocol server of the fake autopilot: ArduPilot's or PX4's behaviour, no I/O.
+
+:class:`MissionServer` takes each received mission message with the sender's ids and the time
+(seconds, from whatever clock the caller uses) and returns the messages to send. ``update(now_s)``
+drives the re-ask and cancel timers. Nothing here touches a socket or the wall clock.
+
+ArduPilot behaviour copied (``libraries/GCS_MAVLink/MissionItemProtocol.cpp`` and the capture
+``../shared/captures/arducopter-sitl-flight.tlog``, ArduCopter 4.7.0-dev):
+
+* items are requested with the deprecated MISSION_REQUEST even on MAVLink 2;
+* item 0 is home: an uploaded item 0 is accepted and ignored; read back, item 0 is the real home
+  (frame 0, AMSL). INT frames read back as their non-INT twins (5→0, 6→3, 11→10);
+* MISSION_COUNT truncates the stored mission to ``count`` and each item replaces the stored one at
+  its seq; a failure is not rolled back (the new items so far and the old ones after them stay);
+* wrong seq → ACK INVALID_SEQUENCE, transfer continues, request repeated after 1 s; unsupported
+  frame → UNSUPPORTED_FRAME; unknown command → UNSUPPORTED; NaN/inf param n where not allowed →
+  INVALID_PARAMn; latitude/longitude out of range → INVALID_PARAM5_X/6_Y; non-finite z →
+  INVALID_PARAM7; more than 650 items → NO_SPACE; these errors (not INVALID_SEQUENCE) abort;
+* silence: the request is repeated every 1 s and after 8 s without an item the upload is cancelled
+  (OPERATION_CANCELLED); MISSION_COUNT from another system during an upload → DENIED (the first
+  upload carries on); download requests during an upload → DENIED; an item outside an upload →
+  ERROR; MISSION_CLEAR_ALL while the vehicle flies a mission → ERROR;
+* MISSION_WRITE_PARTIAL_LIST replaces items start..end in place (end <= count, start <= end).
+
+PX4 differences: requests with MISSION_REQUEST_INT, no home item (seq 0 is the first route item),
+global frames read back as the INT variants (0→5, 3→6, 10→11) when read with MISSION_REQUEST_INT,
+re-ask every 0.25 s and cancel after 5 s, and an upload received while flying a mission makes the
+vehicle jump to the nav item closest to it (the vehicle does that, from ``changed``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Literal
+
+from gdgaco_mav.link.mavlink import mavlink
+from gdgaco_mav.mission.items import MissionItem
+
+log = logging.getLogger(__name__)
+
+Autopilot = Literal["ardupilot", "px4"]
+
+#: frames with a global position, INT variant → float variant
+_INT_TO_FLOAT_FRAME = {5: 0, 6: 3, 11: 10}
+_FLOAT_TO_INT_FRAME = {v: k for k, v in _INT_TO_FLOAT_FRAME.items()}
+#: frames the fake accepts (ArduPilot: global, relative, terrain, their INT twins, and MISSION)
+ACCEPTED_FRAMES = frozenset({0, 2, 3, 5, 6, 10, 11})
+
+#: commands whose x/y/z are a location (checked for range and finiteness)
+NAV_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 31, 82, 84, 85, 92, 94})
+#: commands the fake autopilot knows (ArduCopter/Rover mission commands)
+KNOWN_COMMANDS = frozenset(NAV_COMMANDS | {20, 30, 93, 112, 113, 114, 115, 177, 178, 179, 181, 182, 183,
+                                           184, 189, 195, 197, 201, 203, 205, 206, 211, 214, 222, 2500})
+#: params (0-based) that may be NaN, per command (ArduPilot AP_Mission::sanity_check_params)
+NAN_ALLOWED = {16: {3}, 21: {3}, 22: {3}, 84: {3}, 85: {2, 3}}
+
+_PARAM_ERRORS = (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID_PARAM2,
+                 mavlink.MAV_MISSION_INVALID_PARAM3, mavlink.MAV_MISSION_INVALID_PARAM4)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ServerTiming:
+    """Upload timers of the server, seconds."""
+
+    reask_s: float
+    cancel_s: float
+    max_items: int
+
+    @staticmethod
+    def for_autopilot(autopilot: Autopilot) -> "ServerTiming":
+        if autopilot == "px4":
+            return ServerTiming(reask_s=0.25, cancel_s=5.0, max_items=2000)
+        return ServerTiming(reask_s=1.0, cancel_s=8.0, max_items=650)
+
+
+@dataclass(slots=True)
+class _Upload:
+    sysid: int
+    compid: int
+    first: int
+    last: int
+    next_seq: int
+    last_rx_s: float
+    last_request_s: float
+    partial: bool
+
+
+@dataclass(frozen=True, slots=True)
+class MissionChange:
+    """What an accepted transfer changed: ``first``..``last`` seqs written, ``count`` after it."""
+
+    first: int
+    last: int
+    count: int
+    partial: bool
+
+
+@dataclass(slots=True)
+class Nack:
+    """Fault: answer item ``seq`` with MISSION_ACK ``result`` (aborting) the next ``times`` times."""
+
+    seq: int
+    result: int = mavlink.MAV_MISSION_ERROR
+    times: int = 1
+
+
+def item_from_msg(msg: object) -> MissionItem:
+    """A received MISSION_ITEM_INT (or MISSION_ITEM, degrees) as a :class:`MissionItem`."""
+    x, y = msg.x, msg.y
+    if msg.get_type() == "MISSION_ITEM":
+        if msg.frame in (0, 3, 10):
+            x, y = int(round(x * 1e7)), int(round(y * 1e7))
+        else:
+            x, y = int(round(x)), int(round(y))
+    return MissionItem(seq=msg.seq, frame=msg.frame, command=msg.command, current=msg.current,
+                       autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2,
+                       param3=msg.param3, param4=msg.param4, x=int(x), y=int(y), z=msg.z,
+                       mission_type=getattr(msg, "mission_type", 0))
+
+
+def validate_item(item: MissionItem) -> int:
+    """ArduPilot's checks of one uploaded item: ``MAV_MISSION_ACCEPTED`` or the error result."""
+    if item.command not in KNOWN_COMMANDS:
+        return mavlink.MAV_MISSION_UNSUPPORTED
+    allowed = NAN_ALLOWED.get(item.command, set())
+    for i, p in enumerate(item.params):
+        if math.isinf(p) or (math.isnan(p) and i not in allowed):
+            return _PARAM_ERRORS[i]
+    if item.command == 177 and not 1 <= item.param1 <= 65535:  # DO_JUMP to nowhere
+        return mavlink.MAV_MISSION_ERROR
+    if item.frame not in ACCEPTED_FRAMES:
+        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    if item.command in NAV_COMMANDS and item.frame != 2:
+        if not -900_000_000 <= item.x <= 900_000_000:
+            return mavlink.MAV_MISSION_INVALID_PARAM5_X
+        if not -1_800_000_000 <= item.y <= 1_800_000_000:
+            return mavlink.MAV_MISSION_INVALID_PARAM6_Y
+        if not math.isfinite(item.z):
+            return mavlink.MAV_MISSION_INVALID_PARAM7
+    return mavlink.MAV_MISSION_ACCEPTED
+
+
+@dataclass(slots=True)
+class MissionServer:
+    """The mission store and upload state machine of one autopilot (mission type 0 only).
+
+    ``home`` returns (lat_e7, lon_e7, alt_amsl_m) of the current home; ``can_clear`` says whether
+    MISSION_CLEAR_ALL is allowed now; ``changed`` is called after each accepted upload.
+    """
+
+    autopilot: Autopilot
+    home: Callable[[], tuple[int, int, float]]
+    can_clear: Callable[[], bool] = lambda: True
+    changed: Callable[[MissionChange], None] = lambda change: None
+    timing: ServerTiming | None = None
+    nacks: list[Nack] = field(default_factory=list)
+    items: list[MissionItem] = field(default_factory=list)
+    _upload: _Upload | None = None
+    #: transfers finished, by result name (for tests and the truth log)
+    results: list[int] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.timing is None:
+            self.timing = ServerTiming.for_autopilot(self.autopilot)
+        if self.autopilot == "ardupilot" and not self.items:
+            lat, lon, alt = self.home()
+            self.items = [MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)]
+
+    # --- queries ---------------------------------------------------------------------------
+    @property
+    def has_home_item(self) -> bool:
+        return self.autopilot == "ardupilot"
+
+    @property
+    def count(self) -> int:
+        return len(self.items)
+
+    @property
+    def total_without_home(self) -> int:
+        """MISSION_CURRENT.total: ArduPilot leaves home out."""
+        return max(self.count - 1, 0) if self.has_home_item else self.count
+
+    @property
+    def receiving(self) -> bool:
+        return self._upload is not None
+
+    def item(self, seq: int) -> MissionItem | None:
+        return self.items[seq] if 0 <= seq < len(self.items) else None
+
+    # --- messages in -----------------------------------------------------------------------
+    def handle(self, msg: object, sysid: int, compid: int, now_s: float) -> list[object]:
+        kind = msg.get_type()
+        if getattr(msg, "mission_type", 0) != 0:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, getattr(msg, "mission_type", 0))]
+        handler = {
+            "MISSION_COUNT": self._on_count,
+            "MISSION_ITEM_INT": self._on_item,
+            "MISSION_ITEM": self._on_item,
+            "MISSION_REQUEST_LIST": self._on_request_list,
+            "MISSION_REQUEST_INT": self._on_request,
+            "MISSION_REQUEST": self._on_request,
+            "MISSION_CLEAR_ALL": self._on_clear_all,
+            "MISSION_WRITE_PARTIAL_LIST": self._on_partial,
+            "MISSION_ACK": lambda *a: [],
+        }.get(kind)
+        return handler(msg, sysid, compid, now_s) if handler else []
+
+    def update(self, now_s: float) -> list[object]:
+        """Re-ask and cancel timers: call often (every few tens of ms)."""
+        up = self._upload
+        if up is None:
+            return []
+        if now_s - up.last_rx_s > self.timing.cancel_s:
+            log.info("mission upload from %d/%d timed out at seq %d", up.sysid, up.compid, up.next_seq)
+            self._upload = None
+            self.results.append(mavlink.MAV_MISSION_OPERATION_CANCELLED)
+            return [self._ack(up.sysid, up.compid, mavlink.MAV_MISSION_OPERATION_CANCELLED)]
+        if now_s - up.last_request_s > self.timing.reask_s:
+            up.last_request_s = now_s
+            return [self._request(up)]
+        return []
+
+    # --- upload ----------------------------------------------------------------------------
+    def _on_count(self, msg, sysid, compid, now_s):
+        if self._upload is not None and (sysid, compid) != (self._upload.sysid, self._upload.compid):
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)]
+        self._upload = None
+        if msg.count > self.timing.max_items:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE)]
+        del self.items[msg.count:]  # truncate: not rolled back if the upload fails later
+        if msg.count == 0:
+            return self._complete(sysid, compid, 0, -1, partial=False)
+        self._upload = _Upload(sysid=sysid, compid=compid, first=0, last=msg.count - 1, next_seq=0,
+                               last_rx_s=now_s, last_request_s=now_s, partial=False)
+        return [self._request(self._upload)]
+
+    def _on_partial(self, msg, sysid, compid, now_s):
+        if self._upload is not None and (sysid, compid) != (self._upload.sysid, self._upload.compid):
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)]
+        start, end = msg.start_index, msg.end_index
+        if end == -1:
+            end = self.count - 1
+        if start < 0 or start > self.count or end > self.count or end < start:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+        self._upload = _Upload(sysid=sysid, compid=compid, first=start, last=end, next_seq=start,
+                               last_rx_s=now_s, last_request_s=now_s, partial=True)
+        return [self._request(self._upload)]
+
+    def _on_item(self, msg, sysid, compid, now_s):
+        up = self._upload
+        if up is None:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+        if msg.seq != up.next_seq:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_INVALID_SEQUENCE)]
+        if (sysid, compid) != (up.sysid, up.compid):
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)]
+        item = item_from_msg(msg)
+        result = self._nack_for(item.seq)
+        if result is None:
+            ignored = self.has_home_item and item.seq == 0
+            result = mavlink.MAV_MISSION_ACCEPTED if ignored else validate_item(item)
+        if result == mavlink.MAV_MISSION_ACCEPTED and item.seq > self.count:
+            result = mavlink.MAV_MISSION_ERROR
+        if result != mavlink.MAV_MISSION_ACCEPTED:
+            log.info("mission item %d rejected: %d", item.seq, result)
+            self._upload = None
+            self.results.append(result)
+            return [self._ack(sysid, compid, result)]
+        if self.has_home_item and item.seq == 0:
+            lat, lon, alt = self.home()
+            item = MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)
+        if item.seq < self.count:
+            self.items[item.seq] = item
+        else:
+            self.items.append(item)
+        up.last_rx_s = now_s
+        up.next_seq += 1
+        if up.next_seq > up.last:
+            return self._complete(sysid, compid, up.first, up.last, partial=up.partial)
+        up.last_request_s = now_s
+        return [self._request(up)]
+
+    def _nack_for(self, seq: int) -> int | None:
+        for nack in self.nacks:
+            if nack.seq == seq and nack.times > 0:
+                nack.times -= 1
+                return nack.result
+        return None
+
+    def _complete(self, sysid, compid, first, last, *, partial):
+        self._upload = None
+        self.results.append(mavlink.MAV_MISSION_ACCEPTED)
+        self.changed(MissionChange(first=first, last=last, count=self.count, partial=partial))
+        return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+
+    # --- download, clear -------------------------------------------------------------------
+    def _on_request_list(self, msg, sysid, compid, now_s):
+        if self._upload is not None:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)]
+        return [mavlink.MAVLink_mission_count_message(sysid, compid, self.count, 0)]
+
+    def _on_request(self, msg, sysid, compid, now_s):
+        if self._upload is not None:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)]
+        stored = self.item(msg.seq)
+        if stored is None:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_INVALID_SEQUENCE)]
+        item = self.read_back(msg.seq, as_int=msg.get_type() == "MISSION_REQUEST_INT")
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            return [mavlink.MAVLink_mission_item_int_message(
+                sysid, compid, item.seq, item.frame, item.command, item.current, item.autocontinue,
+                item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z, 0)]
+        scale = 1e-7 if item.frame in (0, 3, 10) else 1.0
+        return [mavlink.MAVLink_mission_item_message(
+            sysid, compid, item.seq, item.frame, item.command, item.current, item.autocontinue,
+            item.param1, item.param2, item.param3, item.param4, item.x * scale, item.y * scale, item.z, 0)]
+
+    def read_back(self, seq: int, *, as_int: bool = True) -> MissionItem:
+        """Item ``seq`` as this autopilot sends it back (home at 0 and frame rewrites applied)."""
+        stored = self.items[seq]
+        if self.has_home_item:
+            if seq == 0:
+                lat, lon, alt = self.home()
+                return MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)
+            frame = _INT_TO_FLOAT_FRAME.get(stored.frame, stored.frame)
+        else:
+            frame = _FLOAT_TO_INT_FRAME.get(stored.frame, stored.frame) if as_int else stored.frame
+        return MissionItem(seq=seq, frame=frame, command=stored.command, current=0,
+                           autocontinue=stored.autocontinue, param1=stored.param1, param2=stored.param2,
+                           param3=stored.param3, param4=stored.param4, x=stored.x, y=stored.y, z=stored.z)
+
+    def _on_clear_all(self, msg, sysid, compid, now_s):
+        if self._upload is not None or not self.can_clear():
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+        if self.has_home_item:
+            lat, lon, alt = self.home()
+            self.items = [MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)]
+        else:
+            self.items = []
+        self.changed(MissionChange(first=0, last=-1, count=self.count, partial=False))
+        return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+
+    # --- messages out ----------------------------------------------------------------------
+    def _request(self, up: _Upload) -> object:
+        if self.autopilot == "px4":
+            return mavlink.MAVLink_mission_request_int_message(up.sysid, up.compid, up.next_seq, 0)
+        return mavlink.MAVLink_mission_request_message(up.sysid, up.compid, up.next_seq, 0)
+
+    @staticmethod
+    def _ack(sysid: int, compid: int, result: int, mission_type: int = 0) -> object:
+        return mavlink.MAVLink_mission_ack_message(sysid, compid, result, mission_type)
