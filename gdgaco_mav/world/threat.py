@@ -1,0 +1,158 @@
+"""Threat assessment per tick: C_Id, collision cone and closest approach against the remaining route.
+
+Stages as in ArduPilot's AP_Avoidance: tracks come in (traffic table or simulation) → the pure
+functions of :mod:`gdgaco_mav.world.encounter` → a level with hysteresis → an action flag.
+
+A moving obstacle is
+
+* ``NONE`` beyond the sensing range or with ``C_Id >= cid_threshold``;
+* ``LOW`` when ``C_Id < cid_threshold`` (it could cover the distance within the threshold's
+  horizon, eq. 12) but the remaining route keeps clear of its safety radius: logged, not acted on;
+* ``HIGH`` when, in addition, the remaining route is predicted to pass within the safety radius
+  (obstacle radius + vehicle radius + vehicle clearance): this is what triggers a re-plan.
+
+``level`` rises at once and falls only after ``hold_s`` without the higher trigger;
+``act`` is the *current* HIGH condition (a threat whose route is already clear is not acted on,
+even while its held level is still HIGH).
+
+Distances: ``distance_m`` (the d of eq. 10/12) is from the vehicle's surface to the obstacle's
+surface (never negative). A column obstacle (``height_m`` = inf) is compared horizontally.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gdgaco_mav.config import ThreatParams
+from gdgaco_mav.world.encounter import Approach, collision_distance_index, in_collision_cone, route_approach
+from gdgaco_mav.world.obstacles import MovingObstacle
+
+log = logging.getLogger(__name__)
+
+
+class ThreatLevel(enum.IntEnum):
+    """Same values as MAVLink's ``MAV_COLLISION_THREAT_LEVEL``."""
+
+    NONE = 0
+    LOW = 1
+    HIGH = 2
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Assessment:
+    """One obstacle at one tick."""
+
+    obstacle_id: str
+    t_s: float
+    distance_m: float  #: surface to surface, >= 0
+    cid: float  #: eq. 12 (inf for an obstacle at rest)
+    in_cone: bool  #: relative velocity inside the collision cone of the safety circle
+    approach: Approach | None  #: closest approach to the remaining route (None when not sensed)
+    safety_radius_m: float
+    miss_m: float  #: closest predicted centre distance to the route (horizontal for columns)
+    route_conflict: bool
+    raw_level: ThreatLevel
+    level: ThreatLevel = ThreatLevel.NONE  #: with hysteresis (ThreatMonitor)
+    act: bool = False
+
+
+def _is_column(ob: MovingObstacle) -> bool:
+    return ob.height_m is not None and math.isinf(ob.height_m)
+
+
+def assess(ob: MovingObstacle, now_s: float, vehicle_xyz: np.ndarray, vehicle_v: np.ndarray,
+           route_xyz_m: np.ndarray, route_t_s: np.ndarray, *, params: ThreatParams,
+           vehicle_radius_m: float, clearance_m: float) -> Assessment:
+    """Raw assessment of one moving obstacle against the vehicle and its remaining route.
+
+    ``route_xyz_m``/``route_t_s`` is the remaining route from now (see
+    :func:`~gdgaco_mav.world.encounter.route_from`).
+    """
+    p_v = np.asarray(vehicle_xyz, dtype=float).reshape(3)
+    v_v = np.asarray(vehicle_v, dtype=float).reshape(3)
+    column = _is_column(ob)
+    surface = float(ob.signed_distance_at(now_s, p_v[0], p_v[1], p_v[2]))
+    distance = max(surface - vehicle_radius_m, 0.0)
+    safety = ob.radius_m + vehicle_radius_m + clearance_m
+    if distance > params.sensing_range_m:
+        return Assessment(obstacle_id=ob.id, t_s=now_s, distance_m=distance, cid=math.inf, in_cone=False,
+                          approach=None, safety_radius_m=safety, miss_m=math.inf, route_conflict=False, raw_level=ThreatLevel.NONE)
+    v_o = np.array([ob.vx_m_s, ob.vy_m_s, ob.vz_m_s])
+    horizontal_speed = math.hypot(ob.vx_m_s, ob.vy_m_s)
+    cid = collision_distance_index(distance, horizontal_speed if column else ob.speed_m_s, params.dt_s)
+    p_o = np.array([float(c) for c in ob.position_at(now_s)])
+    k = 2 if column else 3
+    cone = bool(in_collision_cone(p_v[:k], v_v[:k], p_o[:k], v_o[:k], safety))
+    appr = route_approach(route_xyz_m, route_t_s, p_o, v_o, now_s, horizontal_only=column)
+    if column:
+        miss = appr.horizontal_m
+        conflict = miss < safety
+    elif ob.height_m is not None:
+        miss = appr.horizontal_m
+        conflict = miss < safety and appr.vertical_m < ob.height_m / 2 + vehicle_radius_m + clearance_m
+    else:
+        miss = appr.distance_m
+        conflict = miss < safety
+    if cid < params.cid_threshold:
+        raw = ThreatLevel.HIGH if conflict else ThreatLevel.LOW
+    else:
+        raw = ThreatLevel.NONE
+    return Assessment(obstacle_id=ob.id, t_s=now_s, distance_m=distance, cid=cid, in_cone=cone, approach=appr,
+                      safety_radius_m=safety, miss_m=miss, route_conflict=bool(conflict), raw_level=raw)
+
+
+@dataclass
+class _Held:
+    level: ThreatLevel = ThreatLevel.NONE
+    since_s: float = -math.inf  #: last time the raw level was at least ``level``
+
+
+@dataclass
+class ThreatMonitor:
+    """Levels with hysteresis over ticks: rise at once, fall after ``hold_s`` (time passed in)."""
+
+    params: ThreatParams = field(default_factory=ThreatParams)
+    _held: dict[str, _Held] = field(default_factory=dict)
+
+    def update(self, assessments: list[Assessment], now_s: float) -> list[Assessment]:
+        """Held levels and action flags for this tick's raw assessments (same order)."""
+        out = []
+        seen = set()
+        for a in assessments:
+            seen.add(a.obstacle_id)
+            h = self._held.setdefault(a.obstacle_id, _Held())
+            if a.raw_level >= h.level:
+                if a.raw_level > h.level:
+                    self._log_rise(a)
+                h.level, h.since_s = a.raw_level, now_s
+            elif now_s - h.since_s >= self.params.hold_s:
+                h.level, h.since_s = a.raw_level, now_s
+            out.append(_with(a, level=h.level, act=a.raw_level == ThreatLevel.HIGH))
+        for key in list(self._held):  # tracks gone: fall after the hold like any other
+            if key not in seen and now_s - self._held[key].since_s >= self.params.hold_s:
+                del self._held[key]
+        return out
+
+    def level_of(self, obstacle_id: str) -> ThreatLevel:
+        h = self._held.get(obstacle_id)
+        return h.level if h else ThreatLevel.NONE
+
+    @staticmethod
+    def _log_rise(a: Assessment) -> None:
+        if a.raw_level == ThreatLevel.LOW:
+            log.info("t=%.1f s %s: C_Id %.1f below threshold but the route stays clear (closest %.1f m): "
+                     "logged, no action", a.t_s, a.obstacle_id, a.cid, a.miss_m)
+        elif a.raw_level == ThreatLevel.HIGH:
+            log.info("t=%.1f s %s: threat, C_Id %.1f, route passes %.1f m from it at t=%.1f s (safety %.1f m)",
+                     a.t_s, a.obstacle_id, a.cid, a.miss_m, a.approach.t_s if a.approach else math.nan,
+                     a.safety_radius_m)
+
+
+def _with(a: Assessment, **changes) -> Assessment:
+    return dataclasses.replace(a, **changes)

@@ -1,0 +1,74 @@
+"""Threat assessment: C_Id AND a route conflict make a threat; levels rise at once, fall after the hold."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gdgaco_mav.config import ThreatParams
+from gdgaco_mav.world.encounter import route_from
+from gdgaco_mav.world.obstacles import MovingObstacle
+from gdgaco_mav.world.threat import ThreatLevel, ThreatMonitor, assess
+
+PARAMS = ThreatParams(dt_s=1.0, cid_threshold=30.0, hold_s=5.0, sensing_range_m=2000.0)
+# the vehicle flies east along y = 0 at 10 m/s, 40 s of route: x from 0 to 400 m
+ROUTE = np.array([[0.0, 0.0, 100.0], [400.0, 0.0, 100.0]])
+TIMES = np.array([0.0, 40.0])
+V_VEH = np.array([10.0, 0.0, 0.0])
+
+
+def ob(x, y, vx, vy, *, z=100.0, r=5.0, height=None, id="o"):
+    return MovingObstacle(id=id, x_m=x, y_m=y, z_m=z, vx_m_s=vx, vy_m_s=vy, radius_m=r, height_m=height)
+
+
+def run(o, t=0.0):
+    p, tt = route_from(ROUTE, TIMES, t)
+    return assess(o, t, p[0], V_VEH, p, tt, params=PARAMS, vehicle_radius_m=0.5, clearance_m=2.0)
+
+
+# name, obstacle, expected raw level, C_Id
+TABLE = [
+    ("crossing, meets the route at x=200 at t=20", ob(200, -200, 0, 10), ThreatLevel.HIGH, (math.hypot(200, 200) - 5.5) / 10),
+    ("crossing, passes 100 m ahead of the vehicle", ob(250, -150, 0, 10), ThreatLevel.LOW, (math.hypot(250, 150) - 5.5) / 10),
+    ("head-on along the route", ob(280, 0, -10, 0), ThreatLevel.HIGH, (280 - 5.5) / 10),
+    ("head-on but far: C_Id 139 > 30", ob(700, 0, -5, 0), ThreatLevel.NONE, (700 - 5.5) / 5),
+    ("diverging", ob(50, 0, 30, 0), ThreatLevel.LOW, None),
+    ("at rest on the route: C_Id inf", ob(200, 0, 0, 0), ThreatLevel.NONE, math.inf),
+    ("vertical: 50 m above, head-on", ob(280, 0, -10, 0, z=150.0), ThreatLevel.LOW, (math.hypot(280, 50) - 5.5) / 10),
+    ("vertical: a column ignores the height", ob(280, 0, -10, 0, z=150.0, height=math.inf), ThreatLevel.HIGH, (280 - 5.5) / 10),
+    ("beyond sensing range", ob(5000, 0, -100, 0), ThreatLevel.NONE, math.inf),
+]
+
+
+@pytest.mark.parametrize("name, o, level, cid", TABLE, ids=[r[0] for r in TABLE])
+def test_assess__hand_checked_encounters(name, o, level, cid):
+    a = run(o)
+    assert a.raw_level == level
+    if cid is not None:
+        assert a.cid == pytest.approx(cid)
+    if level != ThreatLevel.NONE:
+        assert a.route_conflict == (level == ThreatLevel.HIGH)
+
+
+def test_assess__head_on_conflict_at_the_meeting_time():
+    a = run(ob(280, 0, -10, 0))
+    assert a.approach.t_s == pytest.approx(280 / 20) and a.miss_m == pytest.approx(0.0, abs=1e-9)
+    assert a.in_cone and a.safety_radius_m == pytest.approx(7.5)
+
+
+def test_monitor__rises_at_once_falls_after_hold_and_acts_only_on_current_conflict():
+    mon = ThreatMonitor(PARAMS)
+    threat = run(ob(200, -200, 0, 10))
+    clear = run(ob(250, -150, 0, 10))  # same id, a LOW raw level
+    (a,) = mon.update([threat], 0.0)
+    assert a.level == ThreatLevel.HIGH and a.act
+    (a,) = mon.update([clear], 1.0)
+    assert a.level == ThreatLevel.HIGH and not a.act  # held, but the route is clear: not acted on
+    (a,) = mon.update([clear], 4.9)
+    assert a.level == ThreatLevel.HIGH
+    (a,) = mon.update([clear], 6.0)
+    assert a.level == ThreatLevel.LOW
+    (a,) = mon.update([threat], 6.5)
+    assert a.level == ThreatLevel.HIGH and a.act  # rises again at once
