@@ -1,0 +1,230 @@
+"""GDGACO kernels against slow, obvious Python references (same random stream, eager evaporation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gdgaco_mav.plan import _aco_kernels as ak
+from gdgaco_mav.plan import build_problem
+from gdgaco_mav.world.obstacles import Cylinder, MovingObstacle
+
+MASK64 = (1 << 64) - 1
+
+
+class XorShift:
+    """xorshift64* exactly as the kernel (Python ints)."""
+
+    def __init__(self, state: int) -> None:
+        self.state = state
+
+    def random(self) -> float:
+        x = self.state
+        x ^= x >> 12
+        x ^= (x << 25) & MASK64
+        x ^= x >> 27
+        self.state = x
+        return (((x * 2685821657736338717) & MASK64) >> 11) / 2.0 ** 53
+
+
+def node_xy(p, i):
+    return p.xyz_of(np.array([i]))[0]
+
+
+def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
+    """Eq. 22 written out: weights over allowed unvisited neighbours, roulette wheel."""
+    out = []
+    for _ in range(n_ants):
+        cur, visited, trail, l_acc, c_acc = p.start, {p.start}, [p.start], 0.0, 0.0
+        ok = False
+        while len(trail) < max_nodes:
+            weights = []
+            for d in range(p.nbr.shape[1]):
+                j = int(p.nbr[cur, d])
+                if j < 0 or j in visited:
+                    weights.append(0.0)
+                    continue
+                if len(p.moving_obstacles):
+                    x, y, z = node_xy(p, j)
+                    t = p.start_time_s + (l_acc + float(p.length_m[cur, d])) / p.speed_m_s
+                    if min(float(o.signed_distance_at(t, x, y, z)) for o in p.moving_obstacles) < p.separation_m:
+                        weights.append(0.0)
+                        continue
+                n_j = p.deg_count[j] - 1
+                nfac = 1.0 if j == p.goal else n_j / (n_j + 1.0)
+                if nfac <= 0:
+                    weights.append(0.0)
+                    continue
+                if mode == ak.MODE_DEFAULT:
+                    eta = 1.0 / (2.0 * p.cost[cur, d] + h[j] - h[cur] + 1e-12)
+                else:
+                    eta = 1.0 / float(p.length_m[cur, d])
+                weights.append(float(tau[cur, d]) ** alpha * eta ** beta * nfac)
+            total = sum(weights)
+            if total <= 0:
+                break
+            u = rng.random() * total
+            acc, pick = 0.0, -1
+            for d, wd in enumerate(weights):
+                if wd > 0:
+                    pick = d
+                    acc += wd
+                    if u < acc:
+                        break
+            c_acc += p.cost[cur, pick]
+            l_acc += float(p.length_m[cur, pick])
+            cur = int(p.nbr[cur, pick])
+            trail.append(cur)
+            visited.add(cur)
+            if cur == p.goal:
+                ok = True
+                break
+        out.append((trail, ok, c_acc))
+    return out
+
+
+def slow_progress(p, h, i, mode, obs_weight):
+    prog = []
+    gx, gy, gz = node_xy(p, p.goal)
+    for d in range(p.nbr.shape[1]):
+        j = int(p.nbr[i, d])
+        if j < 0:
+            prog.append(math.inf)
+        elif mode == ak.MODE_DEFAULT:
+            prog.append((p.cost[i, d] + h[j]) / h[i] if h[i] > 0 and h[j] < math.inf else math.inf)
+        else:
+            xi, yi, zi = node_xy(p, i)
+            xj, yj, zj = node_xy(p, j)
+            di = math.dist((xi, yi, zi), (gx, gy, gz))
+            pen = 0.0 if not p.clearance_m[j] < math.inf else obs_weight * p.terrain.resolution_m * min(
+                1.0, p.separation_m / p.clearance_m[j])
+            prog.append((math.dist((xj, yj, zj), (gx, gy, gz)) + pen) / di)
+    return prog
+
+
+def slow_update(p, h, tau, ants, mode, rho, lam, tau_min, tau_max, lower_bound, d_ref, e_ref, obs_weight,
+                elite, elite_weight):
+    """Eager eq. 20 on every edge: evaporate, deposit eq. 25 (normalised), gain, clamp."""
+    tau = tau.astype(np.float64) * (1.0 - rho)
+    n_ants = len(ants)
+    deposits = [(trail, (min(1.0, lower_bound / cost) / n_ants) if mode == ak.MODE_DEFAULT else 1.0)
+                for trail, ok, cost in ants if ok]
+    if elite is not None and elite_weight > 0:
+        deposits.append((elite, elite_weight / n_ants if mode == ak.MODE_DEFAULT else elite_weight))
+    for trail, q in deposits:
+        for i, j in zip(trail[:-1], trail[1:]):
+            d = int(np.flatnonzero(p.nbr[i] == j)[0])
+            cl = p.clearance_m[i]
+            obs = 1.0 if not cl < math.inf else cl / (cl + p.separation_m)
+            tau[i, d] += q * (d_ref / float(p.length_m[i, d]) + e_ref / float(p.energy_j[i, d]) + obs) / 3.0
+    for trail, _ok, _c in ants:
+        for i in trail:
+            if i == p.goal:
+                continue
+            prog = slow_progress(p, h, i, mode, obs_weight)
+            best = min(prog)
+            if best == math.inf:
+                continue
+            for d, pr in enumerate(prog):
+                if pr < math.inf:
+                    g = 1.0 / (1.0 + math.exp(-lam * pr))
+                    tau[i, d] += g if pr <= best + 1e-12 * (1 + abs(best)) else -g
+    touched = {i for trail, _o, _c in ants for i in trail} | set(elite or [])
+    out = np.maximum(tau, tau_min)  # untouched edges are only evaporated: the lower bound alone
+    for i in touched:
+        out[i] = np.clip(tau[i], tau_min, tau_max)
+    return out
+
+
+def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_max, state, n_ants, max_nodes,
+                lower_bound, d_ref, e_ref, obs_weight, elite, elite_weight):
+    n = p.n_nodes
+    decay = (1.0 - rho) ** np.arange(10)
+    t = p.terrain
+    trails = np.zeros((n_ants, max_nodes), np.int32)
+    dirs = np.zeros((n_ants, max_nodes), np.int32)
+    tl = np.zeros(n_ants, np.int64)
+    reached = np.zeros(n_ants, np.bool_)
+    costs, lens, ens = np.zeros(n_ants), np.zeros(n_ants), np.zeros(n_ants)
+    rng_state = np.array([state], dtype=np.uint64)
+    ak.construct_ants(p.nbr, p.cost, p.length_m, p.energy_j, p.deg_count, h, tau, last, it, decay, tau_min,
+                      p.start, p.goal, mode, alpha, beta, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m,
+                      p.node_z_m, p.moving, p.separation_m, p.speed_m_s, p.start_time_s, rng_state,
+                      np.zeros(n, np.int32), 1, trails, dirs, tl, reached, costs, lens, ens)
+    goal_xyz = node_xy(p, p.goal)
+    el = np.array(elite if elite is not None else [], np.int32)
+    el_dirs = np.array([int(np.flatnonzero(p.nbr[i] == j)[0]) for i, j in zip(el[:-1], el[1:])], np.int32)
+    ak.update_pheromone(p.nbr, p.cost, p.length_m, p.energy_j, h, p.clearance_m, tau, last, it, decay, tau_min,
+                        tau_max, rho, lam, True, mode, trails, dirs, tl, reached, costs, lower_bound, d_ref, e_ref,
+                        p.separation_m, obs_weight, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m,
+                        goal_xyz, p.goal, el, el_dirs, len(el), elite_weight)
+    ants = [(trails[k, :tl[k]].tolist(), bool(reached[k]), costs[k]) for k in range(n_ants)]
+    return ants, ak.materialise(tau, last, it, decay, tau_min)
+
+
+@pytest.mark.parametrize("mode", [ak.MODE_DEFAULT, ak.MODE_PAPER])
+@pytest.mark.parametrize("alpha,beta", [(1.0, 2.0), (1.5, 1.0)])
+def test_one_iteration__matches_the_slow_reference(hills_terrain, xy_of, ugv, mode, alpha, beta):
+    t = hills_terrain(9, seed=11, amp_m=30.0)
+    obstacles = [Cylinder(x_m=140.0, y_m=130.0, radius_m=15.0),
+                 MovingObstacle(id="m", x_m=60.0, y_m=200.0, z_m=100.0, vx_m_s=1.0, vy_m_s=-1.0, radius_m=10.0,
+                                height_m=200.0)]
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 8, 7), obstacles=obstacles)
+    h = p.cost_to_go()
+    rng = np.random.default_rng(5)
+    tau0 = rng.uniform(0.05, 2.0, p.nbr.shape).astype(np.float32)
+    state = 0x9E3779B97F4A7C15
+    params = dict(rho=0.5, lam=0.5, tau_min=0.01, tau_max=5.0, d_ref=30.0, e_ref=p.e_ref_j_m * 30.0,
+                  obs_weight=1.0, lower_bound=float(h[p.start]))
+    elite = None
+    ants, tau_fast = run_kernels(p, h, tau0.copy(), np.zeros(p.n_nodes, np.int32), 1, mode, alpha, beta,
+                                 state=state, n_ants=6, max_nodes=60, elite=elite, elite_weight=1.0, **params)
+    ref_ants = slow_construct(p, h, tau0, mode, alpha, beta, XorShift(state), 6, 60)
+    assert [a[0] for a in ants] == [a[0] for a in ref_ants]
+    assert [a[1] for a in ants] == [a[1] for a in ref_ants] and any(a[1] for a in ants)
+    ref_tau = slow_update(p, h, tau0, ref_ants, mode, elite=elite, elite_weight=1.0,
+                          **{k: v for k, v in params.items()})
+    np.testing.assert_allclose(tau_fast, ref_tau, rtol=2e-6, atol=1e-6)  # float32 sums
+
+
+def test_lazy_evaporation__equals_eager_evaporation_over_iterations():
+    rho, tau_min = 0.3, 0.05
+    tau = np.array([[1.0, 0.2], [3.0, 0.06]], np.float32)
+    last = np.array([0, 2], np.int32)  # node 1 was touched at the end of iteration 2
+    decay = (1.0 - rho) ** np.arange(10)
+    got = ak.materialise(tau, last, 5, decay, tau_min)
+    eager = tau.astype(float).copy()
+    for it in range(1, 6):
+        if it > 0:
+            eager[0] = np.maximum(eager[0] * (1 - rho), tau_min)
+        if it > 2:
+            eager[1] = np.maximum(eager[1] * (1 - rho), tau_min)
+    np.testing.assert_allclose(got, eager, rtol=1e-6)
+
+
+def test_sigmoid_gain__eq_19_bounds():
+    assert ak.sigmoid_gain(0.0, 0.5) == pytest.approx(0.5)
+    assert 0.5 < ak.sigmoid_gain(1.0, 0.5) < ak.sigmoid_gain(3.0, 0.5) < 1.0
+    assert ak.sigmoid_gain(1.0, 0.5) == pytest.approx(1 / (1 + math.exp(-0.5)))
+
+
+def test_rng__is_the_documented_xorshift64_star():
+    state = np.array([12345], dtype=np.uint64)
+    ref = XorShift(12345)
+    draws = []
+    for _ in range(5):
+        draws.append(_draw(state))
+    assert draws == pytest.approx([ref.random() for _ in range(5)], abs=0)
+    assert all(0 <= d < 1 for d in draws)
+
+
+def _draw(state):
+    from numba import njit
+
+    @njit
+    def one(s):
+        return ak._rand(s)
+
+    return one(state)

@@ -1,0 +1,126 @@
+"""Graph kernels against slow obvious references (heapq Dijkstra, scipy csgraph)."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from gdgaco_mav.plan import _graph_kernels as gk
+from gdgaco_mav.plan import build_problem, path_cost, plan
+from gdgaco_mav.plan.astar import heuristic_scale
+from gdgaco_mav.world.obstacles import MovingObstacle
+
+
+def slow_cost_to_go(nbr, cost, goal):
+    """Dijkstra on the reversed edges with heapq, written the obvious way."""
+    n = nbr.shape[0]
+    rev = [[] for _ in range(n)]
+    for i in range(n):
+        for d in range(nbr.shape[1]):
+            if nbr[i, d] >= 0:
+                rev[nbr[i, d]].append((i, cost[i, d]))
+    h = [math.inf] * n
+    h[goal] = 0.0
+    queue = [(0.0, goal)]
+    while queue:
+        dist, j = heapq.heappop(queue)
+        if dist > h[j]:
+            continue
+        for i, c in rev[j]:
+            if dist + c < h[i]:
+                h[i] = dist + c
+                heapq.heappush(queue, (h[i], i))
+    return np.array(h)
+
+
+def to_csr(problem):
+    rows, dirs = np.nonzero(problem.nbr >= 0)
+    return csr_matrix((problem.cost[rows, dirs], (rows, problem.nbr[rows, dirs])),
+                      shape=(problem.n_nodes, problem.n_nodes))
+
+
+def random_problem(terrain_of, xy_of, ugv, seed, n, amp):
+    rng = np.random.default_rng(seed)
+    t = terrain_of(rng.uniform(0, amp, (n, n)), res=10.0)
+    a, b = rng.integers(0, n, 2), rng.integers(0, n, 2)
+    return build_problem(t, ugv, xy_of(t, *a), xy_of(t, *b))
+
+
+def test_cost_to_go__matches_slow_dijkstra(hills_terrain, xy_of, ugv):
+    t = hills_terrain(15, seed=9, amp_m=60.0)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 7, 9))
+    h = gk.cost_to_go(p.nbr, p.cost, p.opp, p.goal)
+    np.testing.assert_allclose(h, slow_cost_to_go(p.nbr, p.cost, p.goal), rtol=1e-12)
+    assert h[p.goal] == 0.0
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 12), amp=st.floats(0.0, 8.0))
+def test_astar_cost__equals_scipy_dijkstra(terrain_of, xy_of, ugv, seed, n, amp):
+    p = random_problem(terrain_of, xy_of, ugv, seed, n, amp)
+    ref = dijkstra(to_csr(p), indices=p.start)[p.goal]
+    r = plan(p, planner="astar")
+    if p.start == p.goal:
+        assert not r.ok
+    elif math.isfinite(ref):
+        cost = path_cost(p, [p.node_of(*c) for c in r.cells])
+        assert cost == pytest.approx(ref, rel=1e-9)
+    else:
+        assert not r.ok
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 12), amp=st.floats(0.0, 8.0))
+def test_cost_to_go__equals_scipy_dijkstra_on_the_transposed_graph(terrain_of, xy_of, ugv, seed, n, amp):
+    p = random_problem(terrain_of, xy_of, ugv, seed, n, amp)
+    ref = dijkstra(to_csr(p).T.tocsr(), indices=p.goal)
+    h = p.cost_to_go()
+    np.testing.assert_allclose(h, ref, rtol=1e-9)
+    greedy = gk.greedy_descent(p.nbr, p.cost, h, p.start, p.goal, p.n_nodes)
+    if math.isfinite(h[p.start]):
+        assert greedy[0] == p.start and greedy[-1] == p.goal
+        assert path_cost(p, greedy) == pytest.approx(h[p.start], rel=1e-9, abs=1e-12)
+    else:
+        assert len(greedy) == 0
+
+
+def test_heuristic_scale__is_a_lower_bound_of_cost_per_planar_metre(hills_terrain, xy_of, ugv):
+    t = hills_terrain(10, seed=1)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 9, 9))
+    planar = t.resolution_m * np.hypot(p.dirs[:, 0], p.dirs[:, 1])
+    ratios = p.cost / planar[None, :]
+    assert 0 < heuristic_scale(p) <= ratios[np.isfinite(ratios)].min()
+
+
+@pytest.mark.parametrize("height", [None, 8.0])
+def test_moving_signed_distance__matches_the_world_obstacle(height):
+    obs = [MovingObstacle(id="a", x_m=1.0, y_m=2.0, z_m=3.0, vx_m_s=0.5, vy_m_s=-1.0, vz_m_s=0.2, radius_m=4.0,
+                          t0_s=2.0, height_m=height),
+           MovingObstacle(id="b", x_m=-20.0, y_m=5.0, z_m=0.0, vx_m_s=2.0, vy_m_s=0.0, radius_m=1.0)]
+    mov = np.array([(o.x_m, o.y_m, o.z_m, o.vx_m_s, o.vy_m_s, o.vz_m_s, o.radius_m, o.t0_s,
+                     math.nan if o.height_m is None else o.height_m) for o in obs])
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        t, x, y, z = rng.uniform(-10, 10, 4) * (2, 10, 10, 10)
+        want = min(float(o.signed_distance_at(t, x, y, z)) for o in obs)
+        assert gk.moving_signed_distance(mov, t, x, y, z) == pytest.approx(want, abs=1e-9)
+    assert gk.moving_signed_distance(np.zeros((0, 9)), 0.0, 0.0, 0.0, 0.0) == math.inf
+
+
+def test_trace_path_and_path_edges__round_trip(hills_terrain, xy_of, ugv):
+    t = hills_terrain(12, seed=2)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 11, 5))
+    parent, g, _, _ = gk.astar(p.nbr, p.cost, p.length_m, p.start, p.goal, heuristic_scale(p), 12, 1,
+                               t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m, p.moving, 0.0, 1.0, 0.0)
+    nodes = gk.trace_path(parent, p.start, p.goal)
+    dirs = gk.path_edges(p.nbr, nodes)
+    assert nodes[0] == p.start and nodes[-1] == p.goal and (dirs >= 0).all()
+    assert p.cost[nodes[:-1], dirs].sum() == pytest.approx(g[p.goal])
+    assert len(gk.trace_path(np.full(p.n_nodes, -1, np.int32), p.start, p.goal)) == 0
