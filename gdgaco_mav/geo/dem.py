@@ -61,6 +61,11 @@ SRTM_VOID = -32768
 _HGT_NAME = re.compile(r"^([NS])(\d{2})([EW])(\d{3})", re.IGNORECASE)
 #: pixels read around the needed window (bilinear kernel + void-fill context)
 _PAD_PX = 8
+#: block size (pixels) used to box void clusters before filling
+_FILL_BLOCK = 64
+_UNREACHED = np.float32(-1e30)
+#: GDAL warper working memory per reprojection (MB)
+_WARP_MEM_MB = 32
 #: largest local grid accepted (cells)
 MAX_CELLS = 60_000_000
 _WGS84 = pyproj.CRS.from_epsg(4326)
@@ -208,6 +213,12 @@ def _open_hgt_gz_in_memory(path: str) -> rasterio.io.DatasetReader:
                   nodata=SRTM_VOID)
     ds.write(arr, 1)
     return ds  # a writer also reads; the MemoryFile lives as long as the dataset
+
+
+def _rio_crs(crs: pyproj.CRS) -> rasterio.crs.CRS:
+    """A rasterio CRS for GDAL, by authority code when there is one (keeps datum shifts exact)."""
+    epsg = crs.to_epsg()
+    return rasterio.crs.CRS.from_epsg(epsg) if epsg else rasterio.crs.CRS.from_wkt(crs.to_wkt())
 
 
 def _one_line(exc: BaseException) -> str:
@@ -425,8 +436,9 @@ def _read_group(g: _Group, row0: int, row1: int, col0: int, col1: int
     if col0 >= col1 or row0 >= row1:
         return None
     h, w = row1 - row0, col1 - col0
-    heights = np.full((h, w), np.nan, dtype=np.float32)
-    voids = np.zeros((h, w), dtype=bool)
+    heights: np.ndarray | None = None  # allocated lazily: a file covering the window is used as is
+    voids: np.ndarray | None = None
+    covered_any = False
     for src in g.sources:
         orow, ocol = g.offset(src)
         # intersection of the window with this file, in common-grid pixels
@@ -439,9 +451,21 @@ def _read_group(g: _Group, row0: int, row1: int, col0: int, col1: int
             data = src.ds.read(1, window=win, out_dtype=np.float32)
         except rasterio.errors.RasterioIOError as exc:
             raise TerrainFileError(f"{src.path}: cannot read pixels ({_one_line(exc)})") from None
-        bad = ~np.isfinite(data)
-        if src.nodata is not None and math.isfinite(src.nodata):
-            bad |= data == np.float32(src.nodata)
+        if np.issubdtype(np.dtype(src.ds.dtypes[0]), np.floating):
+            bad = ~np.isfinite(data)
+            if src.nodata is not None and math.isfinite(src.nodata):
+                bad |= data == np.float32(src.nodata)
+        else:
+            bad = data == np.float32(src.nodata) if src.nodata is not None else np.zeros(data.shape, bool)
+        if data.shape == (h, w) and not covered_any:
+            # this file covers the whole window and nothing was pasted yet: use its buffer as is
+            data[bad] = 0.0
+            heights, voids, covered_any = data, bad, True
+            continue
+        if heights is None:
+            heights = np.full((h, w), np.nan, dtype=np.float32)
+            voids = np.zeros((h, w), dtype=bool)
+        covered_any = True
         hv = heights[r0 - row0:r1 - row0, c0 - col0:c1 - col0]  # views into the window
         vv = voids[r0 - row0:r1 - row0, c0 - col0:c1 - col0]
         # first valid value wins: fill pixels that are still uncovered or void
@@ -451,6 +475,9 @@ def _read_group(g: _Group, row0: int, row1: int, col0: int, col1: int
         mark_void = np.isnan(hv) & bad
         vv[mark_void] = True
         hv[mark_void] = 0.0  # placeholder: voids are filled (or reported) by the caller
+    if heights is None:  # no file touches the window
+        heights = np.full((h, w), np.nan, dtype=np.float32)
+        voids = np.zeros((h, w), dtype=bool)
     transform = g.transform @ Affine.translation(col0, row0)
     return heights, voids, transform
 
@@ -506,34 +533,66 @@ def read_mosaic(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence[
             s_.ds.close()
 
 
-def fill_voids(heights: np.ndarray, voids: np.ndarray) -> np.ndarray:
+def fill_voids(heights: np.ndarray, voids: np.ndarray, *, inplace: bool = False) -> np.ndarray:
     """Fill ``voids`` in ``heights`` by inverse-distance interpolation from valid neighbours.
 
     ``heights`` may hold NaN for "no data here at all" (outside the files); those cells are
     neither used nor filled. Raises :class:`AllVoidError` if no valid cell exists.
-    """
-    covered = ~np.isnan(heights)
-    valid = covered & ~voids
-    if not valid.any():
-        raise AllVoidError("the area holds no valid elevation (all voids)")
-    out = heights.astype(np.float32, copy=True)
-    if not voids.any():
-        return out
-    out[~valid] = 0.0
-    dist = max(out.shape)
-    filled = rasterio.fill.fillnodata(out, mask=valid.astype(np.uint8), max_search_distance=float(dist),
-                                      smoothing_iterations=0)
-    filled = np.asarray(filled, dtype=np.float32)
-    # Anything fillnodata could not reach (should not happen with the full search distance):
-    # nearest valid value.
-    unreached = voids & ~np.isfinite(filled)
-    if unreached.any():  # pragma: no cover - defensive
-        from scipy import ndimage
 
-        idx = ndimage.distance_transform_edt(~valid, return_distances=False, return_indices=True)
-        filled[unreached] = out[tuple(i[unreached] for i in idx)]
-    filled[~covered] = np.nan
-    return filled
+    Only boxes around the void clusters are handed to ``rasterio.fill.fillnodata`` (blocks of
+    ``_FILL_BLOCK`` pixels holding voids, 8-connected, plus one block of context on each side),
+    so the cost follows the voids, not the tile. A void the box's context cannot reach is
+    filled from the whole array.
+    """
+    from scipy import ndimage
+
+    out = heights if inplace else heights.astype(np.float32, copy=True)
+    n_void = int(np.count_nonzero(voids))
+    n_uncovered = int(np.count_nonzero(np.isnan(out)))  # voids hold a placeholder, never NaN
+    if out.size - n_void - n_uncovered <= 0:
+        raise AllVoidError("the area holds no valid elevation (all voids)")
+    if not n_void:
+        return out
+    ny, nx = out.shape
+    bs = _FILL_BLOCK
+    starts_r, starts_c = np.arange(0, ny, bs), np.arange(0, nx, bs)
+    blocks = np.logical_or.reduceat(np.logical_or.reduceat(voids, starts_r, axis=0), starts_c, axis=1)
+    labels, _ = ndimage.label(blocks, structure=np.ones((3, 3), dtype=bool))
+    out[voids] = np.nan
+    unreached = False
+    for sl in ndimage.find_objects(labels):
+        r0, r1 = max(sl[0].start - 1, 0) * bs, min((sl[0].stop + 1) * bs, ny)
+        c0, c1 = max(sl[1].start - 1, 0) * bs, min((sl[1].stop + 1) * bs, nx)
+        unreached |= _fill_box(out, voids, r0, r1, c0, c1)
+    if unreached:  # a void larger than its box's context: use everything
+        _fill_box(out, voids, 0, ny, 0, nx)
+        left = voids & np.isnan(out)
+        if left.any():  # pragma: no cover - fillnodata reaches every cell with the full distance
+            idx = ndimage.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
+            out[left] = out[tuple(i[left] for i in idx)]
+    return out
+
+
+def _fill_box(out: np.ndarray, voids: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> bool:
+    """fillnodata on out[r0:r1, c0:c1]; writes back the void cells only (NaN = no value yet).
+
+    Returns True if some void in the box could not be reached (left NaN)."""
+    sub = out[r0:r1, c0:c1]
+    vsub = voids[r0:r1, c0:c1]
+    valid = ~np.isnan(sub)
+    if not valid.any():
+        return bool(vsub.any())
+    src = np.where(valid, sub, _UNREACHED).astype(np.float32, copy=False)
+    filled = np.asarray(rasterio.fill.fillnodata(src, mask=valid.view(np.uint8),
+                                                 max_search_distance=float(max(sub.shape)),
+                                                 smoothing_iterations=0), dtype=np.float32)
+    # a cell fillnodata could not reach keeps the placeholder (a fill is a weighted mean of valid
+    # heights, never the placeholder): leave it NaN for the caller's wider pass
+    got = filled[vsub]
+    miss = got == _UNREACHED
+    got[miss] = np.nan
+    sub[vsub] = got
+    return bool(miss.any())
 
 
 def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence[float] | None = None,
@@ -576,7 +635,7 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
         x_min = x0 + (width - nx * res) / 2
         y_max = y1 - (height - ny * res) / 2
         dst_transform = Affine(res, 0.0, x_min, 0.0, -res, y_max)
-        dst_crs = rasterio.crs.CRS.from_wkt(frame.crs.to_wkt())
+        dst_crs = _rio_crs(frame.crs)
         elev = np.full((ny, nx), np.nan, dtype=np.float32)
         vmask = np.zeros((ny, nx), dtype=bool)
         any_valid = False
@@ -586,23 +645,29 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
                 continue
             heights, voids, src_transform = got
             try:
-                filled = fill_voids(heights, voids)
+                filled = fill_voids(heights, voids, inplace=True)
             except AllVoidError:
                 continue
+            del heights
+            first = not any_valid
             any_valid = True
-            src_crs = rasterio.crs.CRS.from_wkt(g.crs.to_wkt())
-            part = np.full((ny, nx), np.nan, dtype=np.float32)
+            src_crs = _rio_crs(g.crs)
+            part = elev if first else np.full((ny, nx), np.nan, dtype=np.float32)
             rasterio.warp.reproject(filled, part, src_transform=src_transform, src_crs=src_crs,
                                     src_nodata=np.nan, dst_transform=dst_transform, dst_crs=dst_crs,
-                                    dst_nodata=np.nan, resampling=Resampling.bilinear)
-            take = np.isnan(elev) & ~np.isnan(part)
-            elev[take] = part[take]
+                                    dst_nodata=np.nan, resampling=Resampling.bilinear, warp_mem_limit=_WARP_MEM_MB)
+            del filled
+            take = ~np.isnan(part) if first else np.isnan(elev) & ~np.isnan(part)
+            if not first:
+                elev[take] = part[take]
+            del part
             if voids.any():
                 vpart = np.zeros((ny, nx), dtype=np.uint8)
-                rasterio.warp.reproject(voids.astype(np.uint8), vpart, src_transform=src_transform,
+                rasterio.warp.reproject(voids.view(np.uint8), vpart, src_transform=src_transform,
                                         src_crs=src_crs, dst_transform=dst_transform, dst_crs=dst_crs,
-                                        resampling=Resampling.max)
+                                        resampling=Resampling.max, warp_mem_limit=_WARP_MEM_MB)
                 vmask[take] = vpart[take].astype(bool)
+            del voids
         if not any_valid:
             raise AllVoidError(f"the {label} holds no valid elevation in {', '.join(s.path for s in sources)} "
                                "(all voids)")

@@ -1,0 +1,108 @@
+"""Terrain loading benchmark: full SRTM3 and SRTM1 tiles → local grid at native resolution.
+
+Each case runs in a fresh subprocess that reports its own wall time for ``load_terrain`` (first
+call, then best of the repeats) and its peak resident memory (``ru_maxrss`` of the process,
+imports included). Targets (issue 2): SRTM3 ≤ 2 s, SRTM1 ≤ 10 s, peak memory < 500 MB.
+
+There is no SRTM1 tile in ../shared/data: the SRTM1 case synthesises ``N50E008.hgt`` at
+3601×3601 (int16 big-endian, the real SRTM1 layout and name) in a temporary directory by
+bilinear resampling of the real SRTM3 tile N50E008 (voids kept as voids).
+
+Run: ``.venv/bin/python benchmarks/bench_terrain.py`` (needs ../shared/data).
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "srtm3"
+REPEATS = 3
+
+
+def _peak_rss_mb() -> float:
+    """Peak resident memory of this process: VmHWM (per address space, so a parent's peak does not
+    leak in across fork+exec as it does for ``ru_maxrss`` on Linux), else ru_maxrss."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _child(paths: list[str]) -> None:
+    from gdgaco_mav.geo import load_terrain
+
+    base_mb = _peak_rss_mb()  # after imports
+    times = []
+    rss_mb = 0.0
+    for i in range(REPEATS):
+        t0 = time.perf_counter()
+        t = load_terrain(paths)
+        times.append(time.perf_counter() - t0)
+        if i == 0:  # peak of one load in a fresh process (imports included)
+            rss_mb = _peak_rss_mb()
+        shape, res, voids = t.shape, t.resolution_m, t.voids_filled
+        del t
+    print(json.dumps({"first_s": times[0], "best_s": min(times), "peak_rss_mb": rss_mb,
+                      "import_rss_mb": base_mb, "shape": list(shape), "resolution_m": res, "voids": voids}))
+
+
+def synth_srtm1(src: Path, out_dir: Path) -> Path:
+    """SRTM3 tile → a same-named SRTM1-sized tile (3601², int16 big-endian) by bilinear resampling."""
+    from scipy import ndimage
+
+    z = np.fromfile(src, dtype=">i2").reshape(1201, 1201)
+    void = z == -32768
+    zf = np.where(void, 0, z).astype(np.float32)
+    coords = np.linspace(0, 1200, 3601)
+    rr, cc = np.meshgrid(coords, coords, indexing="ij")
+    up = ndimage.map_coordinates(zf, [rr, cc], order=1)
+    vup = ndimage.map_coordinates(void.astype(np.float32), [rr, cc], order=0) > 0.5
+    out = np.where(vup, -32768, np.round(up)).astype(">i2")
+    path = out_dir / src.name
+    out.tofile(path)
+    return path
+
+
+def _run_case(name: str, paths: list[Path]) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--child", *map(str, paths)],
+                          capture_output=True, text=True, check=True)
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    print(f"{name:28s} first {res['first_s']:.2f} s  best {res['best_s']:.2f} s  "
+          f"peak RSS {res['peak_rss_mb']:.0f} MB (imports {res['import_rss_mb']:.0f})  grid {res['shape'][0]}x{res['shape'][1]} "
+          f"@ {res['resolution_m']:.1f} m  voids {res['voids']}")
+    return res
+
+
+def main() -> int:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        _child(sys.argv[2:])
+        return 0
+    if not SHARED.is_dir():
+        print(f"skipped: {SHARED} not found")
+        return 0
+    print(f"load_terrain, native resolution; {REPEATS} calls per fresh process (first, best);"
+          " peak RSS = VmHWM after the first call")
+    _run_case("SRTM3 N50E008 (1201^2)", [SHARED / "N50E008.hgt"])
+    _run_case("SRTM3 N50E008+N50E009", [SHARED / "N50E008.hgt", SHARED / "N50E009.hgt"])
+    _run_case("SRTM3 S33E018 (278 voids)", [SHARED / "S33E018.hgt"])
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        p = synth_srtm1(SHARED / "N50E008.hgt", Path(tmp))
+        print(f"(synthesised SRTM1 {p.name}, {p.stat().st_size} bytes, in {time.perf_counter() - t0:.1f} s)")
+        _run_case("SRTM1 N50E008 (3601^2, synth)", [p])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
