@@ -1,0 +1,263 @@
+"""The mission-protocol server and the vehicle against a fake clock (no socket, no sleeping)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from gdgaco_mav.config import load_vehicle
+from gdgaco_mav.geo.frame import LocalFrame
+from gdgaco_mav.link.mavlink import mavlink
+from gdgaco_mav.mission.items import MissionItem
+from sitl_tests.gcs import FakeClockGcs, as_read_back, item_int_msg, route
+from sitl_tests.mock_core import build_core
+from sitl_tests.mock_vehicle import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, flat_ground
+
+pytestmark = pytest.mark.sitl
+
+HOME_ALT_M = 120.0
+A = mavlink
+
+
+def make(autopilot: str = "ardupilot", vehicle: str = "copter", **kw) -> FakeClockGcs:
+    core = build_core(profile=load_vehicle(vehicle), frame=LocalFrame(origin_lat_deg=50.12, origin_lon_deg=8.50),
+                      home_xy=(0.0, 0.0), ground_height=flat_ground(HOME_ALT_M), autopilot=autopilot,
+                      ekf_delay_s=0.5, **kw)
+    g = FakeClockGcs(core)
+    g.advance(0.6)
+    return g
+
+
+def types(msgs) -> list[str]:
+    return [m.get_type() for m in msgs]
+
+
+def acks(msgs) -> list[int]:
+    return [m.type for m in msgs if m.get_type() == "MISSION_ACK"]
+
+
+def test_upload__silence_reasks_every_second_and_cancels_after_8_s():
+    g = make()
+    first = g.send(A.MAVLink_mission_count_message(1, 1, 4, 0))
+    assert types(first) == ["MISSION_REQUEST"] and first[0].seq == 0
+    g.advance(9.0)
+    requests = [t for t, m in g.out if m.get_type() == "MISSION_REQUEST"]
+    # asked at 0 s, then re-asked about once a second until the cancel at 8 s
+    assert 7 <= len(requests) <= 9
+    assert all(0.9 <= b - a <= 1.2 for a, b in zip(requests, requests[1:]))
+    cancel = [(t, m) for t, m in g.out if m.get_type() == "MISSION_ACK"]
+    assert [m.type for _, m in cancel] == [A.MAV_MISSION_OPERATION_CANCELLED]
+    assert 8.0 <= cancel[0][0] - requests[0] <= 8.2
+    assert max(requests) < cancel[0][0]  # quiet after the cancel
+
+
+def test_upload__wrong_seq_is_invalid_sequence_and_the_transfer_continues():
+    g = make()
+    items = route(3)
+    g.send(A.MAVLink_mission_count_message(1, 1, 4, 0))
+    g.send(item_int_msg(items[0]))
+    bad = g.send(item_int_msg(items[2]))  # seq 1 was asked
+    assert acks(bad) == [A.MAV_MISSION_INVALID_SEQUENCE]
+    again = g.advance(1.2)
+    assert [m.seq for m in again if m.get_type() == "MISSION_REQUEST"] == [1]
+    g.send(item_int_msg(items[1]))
+    g.send(item_int_msg(items[2]))
+    assert acks(g.send(item_int_msg(items[3]))) == [A.MAV_MISSION_ACCEPTED]
+
+
+@pytest.mark.parametrize("bad, result", [
+    (dict(frame=1), A.MAV_MISSION_UNSUPPORTED_FRAME),
+    (dict(x=950_000_000), A.MAV_MISSION_INVALID_PARAM5_X),
+    (dict(y=1_850_000_000), A.MAV_MISSION_INVALID_PARAM6_Y),
+    (dict(command=9999), A.MAV_MISSION_UNSUPPORTED),
+    (dict(command=178, param1=math.nan), A.MAV_MISSION_INVALID_PARAM1),
+    (dict(param2=math.inf), A.MAV_MISSION_INVALID_PARAM2),
+    (dict(z=math.nan), A.MAV_MISSION_INVALID_PARAM7),
+])
+def test_upload__ardupilot_error_cases_abort_with_the_right_result(bad, result):
+    g = make()
+    items = route(4)
+    fields = {f: getattr(items[2], f) for f in MissionItem.__dataclass_fields__}
+    fields.update(bad)
+    items[2] = MissionItem(**fields)
+    assert g.upload(items) == result
+    assert not g.core.mission.receiving
+    late = g.send(item_int_msg(items[3]))  # after the abort an item is an error
+    assert acks(late) == [A.MAV_MISSION_ERROR]
+
+
+def test_upload__nan_yaw_of_a_waypoint_is_allowed():
+    g = make()
+    items = route(2)
+    items[1] = MissionItem(seq=1, frame=6, command=16, param4=math.nan, x=items[1].x, y=items[1].y, z=30.0)
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+
+
+def test_upload__too_many_items_is_no_space():
+    g = make()
+    got = g.send(A.MAVLink_mission_count_message(1, 1, 30000, 0))
+    assert acks(got) == [A.MAV_MISSION_NO_SPACE]
+
+
+def test_upload__failure_is_not_rolled_back():
+    g = make()
+    old = route(5, alt_m=40.0)
+    assert g.upload(old) == A.MAV_MISSION_ACCEPTED
+    new = route(5, alt_m=70.0)
+    broken = list(new)
+    broken[3] = MissionItem(seq=3, frame=1, command=16, x=new[3].x, y=new[3].y, z=70.0)
+    assert g.upload(broken) == A.MAV_MISSION_UNSUPPORTED_FRAME
+    stored = g.core.mission.items
+    assert [it.z for it in stored[1:3]] == [new[1].z, new[2].z]  # new items so far
+    assert [it.z for it in stored[3:]] == [old[3].z, old[4].z, old[5].z]  # old ones after them
+
+
+def test_upload__second_uploader_is_denied_and_the_first_completes():
+    g = make()
+    items = route(3)
+    g.send(A.MAVLink_mission_count_message(1, 1, len(items), 0))
+    g.send(item_int_msg(items[0]))
+    denied = g.send(A.MAVLink_mission_count_message(1, 1, 2, 0), sysid=254)
+    assert acks(denied) == [A.MAV_MISSION_DENIED] and denied[0].target_system == 254
+    assert acks(g.send(A.MAVLink_mission_request_list_message(1, 1, 0), sysid=254)) == [A.MAV_MISSION_DENIED]
+    g.send(item_int_msg(items[1]))
+    g.send(item_int_msg(items[2]))
+    assert acks(g.send(item_int_msg(items[3]))) == [A.MAV_MISSION_ACCEPTED]
+
+
+def test_read_back__ardupilot_item_0_is_home_and_int_frames_become_float_frames():
+    g = make()
+    items = route(3)
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+    server = g.core.mission
+    home = server.read_back(0)
+    assert (home.frame, home.command, home.z) == (0, 16, HOME_ALT_M)
+    assert (home.x, home.y) == (501200000, 85000000)
+    assert [server.read_back(i) for i in range(1, 4)] == [as_read_back(it) for it in items[1:]]
+
+
+def test_mission_current__total_leaves_home_out():
+    g = make()
+    assert g.upload(route(5)) == A.MAV_MISSION_ACCEPTED
+    assert "MISSION_CURRENT" not in types(g.advance(0.5))  # not streamed until asked
+    g.command(511, 42, 100000)
+    current = [m for m in g.advance(0.3) if m.get_type() == "MISSION_CURRENT"]
+    assert current and current[-1].total == 5 and current[-1].seq == 1
+
+
+def test_px4__requests_with_request_int_has_no_home_and_reads_int_frames():
+    g = make("px4")
+    items = route(3, with_home=False, frame=3)
+    got = g.send(A.MAVLink_mission_count_message(1, 1, 3, 0))
+    assert types(got) == ["MISSION_REQUEST_INT"]
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+    back = [g.core.mission.read_back(i) for i in range(3)]
+    assert [b.frame for b in back] == [6, 6, 6]
+    assert [(b.x, b.y, b.z) for b in back] == [(i.x, i.y, i.z) for i in items]
+
+
+def _fly_auto(g: FakeClockGcs, items) -> None:
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+    g.advance(0.1)
+    if g.core.autopilot == "px4":
+        assert g.command(400, 1).result == 0
+        assert g.command(176, 1, 4, 4).result == 0  # AUTO.MISSION
+    else:
+        assert g.command(176, 1, 4).result == 0  # GUIDED
+        assert g.command(400, 1).result == 0
+        assert g.command(22, 0, 0, 0, 0, 0, 0, 20).result == 0
+        assert g.fly_until(lambda: g.core.vehicle.relative_alt_m > 19.0, max_s=30)
+        assert g.command(176, 1, 3).result == 0  # AUTO
+
+
+def test_arm__refused_until_the_ekf_has_an_origin():
+    core = build_core(profile=load_vehicle("copter"), frame=LocalFrame(origin_lat_deg=50.12, origin_lon_deg=8.5),
+                      home_xy=(0.0, 0.0), ground_height=flat_ground(HOME_ALT_M), ekf_delay_s=5.0)
+    g = FakeClockGcs(core)
+    g.advance(1.0)
+    assert g.command(400, 1).result == 4
+    g.advance(4.5)
+    assert g.command(400, 1).result == 0
+
+
+def test_clear_all__refused_while_flying_a_mission_accepted_on_the_ground():
+    g = make()
+    _fly_auto(g, route(4, step_deg=0.002))
+    g.advance(2.0)
+    assert acks(g.send(A.MAVLink_mission_clear_all_message(1, 1, 0))) == [A.MAV_MISSION_ERROR]
+    ground = make()
+    assert ground.upload(route(2)) == A.MAV_MISSION_ACCEPTED
+    assert acks(ground.send(A.MAVLink_mission_clear_all_message(1, 1, 0))) == [A.MAV_MISSION_ACCEPTED]
+    assert ground.core.mission.count == 1  # home stays
+
+
+def test_flight__items_reached_in_order_and_battery_drains():
+    g = make()
+    items = route(3, step_deg=0.0005)
+    _fly_auto(g, items)
+    assert g.fly_until(lambda: g.core.vehicle.mission_state == MISSION_STATE_COMPLETE, max_s=200)
+    reached = [m.seq for _, m in g.out if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [1, 2, 3]
+    assert 0.0 < g.core.vehicle.battery_remaining < 1.0
+    # energy matches the multirotor model: at least hover power for the time flown
+    assert g.core.vehicle.energy_used_j > 180.0 * 10
+
+
+def test_reupload_in_auto__keeps_seq_and_takes_the_new_item_at_once():
+    g = make()
+    items = route(4, step_deg=0.003)
+    _fly_auto(g, items)
+    g.advance(3.0)
+    v = g.core.vehicle
+    assert v.current_seq == 1 and v.mission_state == MISSION_STATE_ACTIVE
+    moved = route(4, step_deg=0.003, lon0=8.51)
+    assert g.upload(moved) == A.MAV_MISSION_ACCEPTED
+    assert v.mode == "AUTO" and v.current_seq == 1
+    assert v._active == moved[1]  # flying to the new item 1 now
+
+
+def test_reupload_shorter_than_current_seq__finishes_the_old_item():
+    g = make()
+    items = route(4, step_deg=0.0005)
+    _fly_auto(g, items)
+    assert g.fly_until(lambda: g.core.vehicle.current_seq == 3, max_s=200)
+    old_target = g.core.vehicle._active
+    assert g.upload(route(1)) == A.MAV_MISSION_ACCEPTED
+    assert g.core.vehicle._active == old_target
+    assert g.fly_until(lambda: g.core.vehicle.mission_state == MISSION_STATE_COMPLETE, max_s=100)
+    assert [m.seq for _, m in g.out if m.get_type() == "MISSION_ITEM_REACHED"][-1] == 3
+
+
+def test_partial_write_in_flight__takes_effect_at_once():
+    g = make()
+    items = route(4, step_deg=0.003)
+    _fly_auto(g, items)
+    g.advance(2.0)
+    new1 = MissionItem(seq=1, frame=6, command=16, x=items[1].x + 10000, y=items[1].y, z=55.0)
+    got = g.send(A.MAVLink_mission_write_partial_list_message(1, 1, 1, 1, 0))
+    assert types(got) == ["MISSION_REQUEST"] and got[0].seq == 1
+    assert acks(g.send(item_int_msg(new1))) == [A.MAV_MISSION_ACCEPTED]
+    assert g.core.vehicle._active == new1 and g.core.mission.count == 5
+
+
+def test_px4__in_flight_upload_jumps_to_the_closest_item():
+    g = make("px4")
+    items = route(4, with_home=False, step_deg=0.002)
+    _fly_auto(g, items)
+    assert g.fly_until(lambda: g.core.vehicle.current_seq == 2, max_s=300)
+    # same route reversed: the closest item to the vehicle is now near the end
+    rev = [MissionItem(seq=i, frame=it.frame, command=16, x=it.x, y=it.y, z=it.z)
+           for i, it in enumerate(reversed(items))]
+    assert g.upload(rev) == A.MAV_MISSION_ACCEPTED
+    v = g.core.vehicle
+    x, y, z = v._item_position(rev[v.current_seq])
+    dists = [math.dist(v._item_position(it), (v.x_m, v.y_m, v.z_m)) for it in rev]
+    assert v.current_seq == dists.index(min(dists)) and v.current_seq >= 1
+
+
+def test_nack_fault__item_k_is_refused_once_then_accepted():
+    g = make(nacks=[(2, 1)])
+    items = route(3)
+    assert g.upload(items) == A.MAV_MISSION_ERROR
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
