@@ -1,0 +1,315 @@
+"""Planner path → the few waypoints that matter, every segment re-checked.
+
+:func:`path_to_waypoints` takes the node positions of a planned path (``PlanResult.xyz_m``) and
+
+1. **merges straight runs**: keeps only the vertices where the direction changes;
+2. **shortcuts by line of sight**: from each kept waypoint, jumps to the farthest later vertex
+   whose straight segment is still valid (greedy, extending while the segment stays valid):
+
+   * UGV: every cell the segment crosses is inside the slope band (§3.3.1 mask) and the slope
+     *along* the segment, between samples, is at most ``max_slope_deg``;
+   * copter: the clearance above the (bilinear) terrain along the segment is at least
+     ``air.min_agl_m``, sampled at half the DEM resolution, and at most ``air.max_agl_m``;
+   * both: the obstacle clearance along the segment is at least ``radius + clearance`` of the
+     vehicle, static obstacles at the segment's altitude and moving ones where they will be when
+     the vehicle passes (cumulative time along the route at cruise speed, plus the start time);
+
+3. **copter altitudes**: each waypoint flies at the higher of its planned altitude and the
+   ground + ``air.cruise_agl_m``, and both ends of any segment whose clearance above terrain
+   somewhere drops under ``air.min_agl_m`` are raised until it no longer does (raising only
+   adds clearance to the neighbouring segments, so this converges);
+4. **re-checks every final segment** (obstacles included, after the altitude changes); a
+   shortcut that fails is replaced by the planner's own vertices between its ends.
+
+The planner's own edges (consecutive path vertices) are accepted as they are; what they do is
+in the reported figures (``min_clearance_m``, ``min_agl_m``), never hidden.
+
+Length and energy are those of the waypoint route: UGV, surface length and the ground power
+model (eq. 5-9) integrated over the samples of each segment; copter, 3-D length and the
+multirotor model per segment plus the take-off climb (and the final descent when the profile
+lands at the goal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from gdgaco_mav.config import VehicleProfile
+from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j, multirotor_edge_time_s
+from gdgaco_mav.geo.slope import traversable_mask
+from gdgaco_mav.geo.terrain import Terrain
+from gdgaco_mav.world.obstacles import MovingObstacle, static_signed_distance
+
+#: direction change (rad) below which consecutive path steps count as one straight run
+_STRAIGHT_RAD = 1e-6
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class WaypointRoute:
+    """A route of straight segments between waypoints (local frame, metres, seconds)."""
+
+    xyz_m: np.ndarray = field(repr=False)  #: (k, 3) x east, y north, z altitude AMSL
+    ground_m: np.ndarray = field(repr=False)  #: (k,) terrain height under each waypoint
+    times_s: np.ndarray = field(repr=False)  #: (k,) arrival time at each waypoint
+    path_index: np.ndarray = field(repr=False)  #: (k,) index of each waypoint in the input path
+    length_m: float  #: surface length (UGV) or 3-D flight length (copter)
+    energy_j: float
+    min_clearance_m: float  #: least obstacle clearance along all segments (inf: no obstacle)
+    min_agl_m: float  #: least height above terrain along the segments (UGV: 0)
+    max_agl_m: float  #: greatest height above terrain along the segments (UGV: 0)
+    max_slope_deg: float  #: steepest slope along the segments (between samples)
+    turns: int  #: interior waypoints where the heading changes
+    valid: bool  #: every segment met every check
+
+    @property
+    def n_waypoints(self) -> int:
+        return int(self.xyz_m.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class _Seg:
+    """Samples along one straight segment and what they tell."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    ground: np.ndarray
+    horizontal_m: float
+    duration_s: float
+    clearance_m: float
+    agl_min_m: float
+    agl_max_m: float
+    slope_max_deg: float
+    cells_ok: bool
+
+
+class _Checker:
+    def __init__(self, terrain: Terrain, profile: VehicleProfile, obstacles: Sequence, start_time_s: float) -> None:
+        self.terrain = terrain
+        self.profile = profile
+        self.air = profile.is_air
+        self.static = tuple(o for o in obstacles if not isinstance(o, MovingObstacle))
+        self.moving = tuple(o for o in obstacles if isinstance(o, MovingObstacle))
+        self.sep_m = float(profile.vehicle.radius_m + profile.vehicle.clearance_m)
+        self.speed = float(profile.vehicle.cruise_speed_m_s)
+        self.step_m = 0.5 * float(terrain.resolution_m)
+        self.start_time_s = float(start_time_s)
+        self.mask = None if self.air else traversable_mask(terrain, profile.vehicle)
+        self.max_slope = math.tan(math.radians(profile.vehicle.max_slope_deg))
+
+    def duration_s(self, horizontal_m: float, dz_m: float, surface_m: float) -> float:
+        if self.air:
+            a = self.profile.air
+            return float(multirotor_edge_time_s(horizontal_m, dz_m, speed_m_s=self.speed,
+                                                climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s))
+        return surface_m / self.speed
+
+    def segment(self, p: np.ndarray, q: np.ndarray, t0_s: float) -> _Seg:
+        horizontal = float(math.hypot(q[0] - p[0], q[1] - p[1]))
+        n = max(2, int(math.ceil(horizontal / self.step_m)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        x = p[0] + (q[0] - p[0]) * s
+        y = p[1] + (q[1] - p[1]) * s
+        ground = np.asarray(self.terrain.height_at(x, y), dtype=float)
+        z = p[2] + (q[2] - p[2]) * s if self.air else ground
+        ds = horizontal / (n - 1)
+        dh = np.diff(ground)
+        surface = float(np.sum(np.hypot(ds, dh))) if not self.air else horizontal
+        duration = self.duration_s(horizontal, float(q[2] - p[2]), surface)
+        clearance = math.inf
+        if self.static:
+            clearance = float(np.min(static_signed_distance(self.static, x, y, z)))
+        if self.moving:
+            t = self.start_time_s + t0_s + duration * s
+            for ob in self.moving:
+                clearance = min(clearance, float(np.min(ob.signed_distance_at(t, x, y, z))))
+        agl = z - ground
+        slope = float(np.degrees(np.arctan(np.max(np.abs(dh)) / ds))) if ds > 0 and n > 1 else 0.0
+        cells_ok = True
+        if self.mask is not None:
+            r, c = self.terrain.xy_to_cell(x, y)
+            r = np.clip(np.asarray(r), 0, self.mask.shape[0] - 1)
+            c = np.clip(np.asarray(c), 0, self.mask.shape[1] - 1)
+            cells_ok = bool(np.all(self.mask[r, c]))
+        return _Seg(x=x, y=y, z=z, ground=ground, horizontal_m=horizontal, duration_s=duration,
+                    clearance_m=clearance, agl_min_m=float(np.min(agl)), agl_max_m=float(np.max(agl)),
+                    slope_max_deg=slope, cells_ok=cells_ok)
+
+    def valid(self, seg: _Seg) -> bool:
+        if seg.clearance_m < self.sep_m:
+            return False
+        if self.air:
+            a = self.profile.air
+            return seg.agl_min_m >= a.min_agl_m - 1e-6 and seg.agl_max_m <= a.max_agl_m + 1e-6
+        return seg.cells_ok and seg.slope_max_deg <= self.profile.vehicle.max_slope_deg + 1e-9
+
+
+def _turn_points(xy: np.ndarray) -> np.ndarray:
+    """Indices of the first, last and every vertex where the direction changes."""
+    n = xy.shape[0]
+    if n <= 2:
+        return np.arange(n)
+    d = np.diff(xy, axis=0)
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    change = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi) > _STRAIGHT_RAD
+    return np.concatenate(([0], np.nonzero(change)[0] + 1, [n - 1]))
+
+
+def count_heading_changes(xy: np.ndarray, *, min_deg: float = 1.0) -> int:
+    """Interior vertices of a polyline where the heading changes by more than ``min_deg``."""
+    if xy.shape[0] < 3:
+        return 0
+    d = np.diff(xy[:, :2], axis=0)
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    change = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+    return int(np.count_nonzero(change > math.radians(min_deg)))
+
+
+def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehicleProfile, obstacles: Sequence = (),
+                      start_time_s: float = 0.0, start_xy: tuple[float, float] | None = None,
+                      goal_xy: tuple[float, float] | None = None, shortcut: bool = True) -> WaypointRoute:
+    """Reduce a planned path to waypoints (see the module docstring).
+
+    ``xyz_m``: (n, 2) or (n, 3) positions of the path's nodes in the terrain's local frame (z
+    AMSL; for a UGV z is ignored and the terrain height used). ``start_xy``/``goal_xy``: the exact
+    start and goal, replacing the first and last node centres when given. ``shortcut=False``
+    keeps every turn point (step 1 only).
+    """
+    pts = np.asarray(xyz_m, dtype=float)
+    if pts.ndim != 2 or pts.shape[0] < 1 or pts.shape[1] not in (2, 3):
+        raise ValueError(f"xyz_m: expected an (n, 2) or (n, 3) array, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("xyz_m: positions must be finite")
+    pts = pts.copy() if pts.shape[1] == 3 else np.column_stack([pts, np.full(pts.shape[0], -np.inf)])
+    if start_xy is not None:
+        pts[0, :2] = start_xy
+    if goal_xy is not None:
+        pts[-1, :2] = goal_xy
+    chk = _Checker(terrain, profile, obstacles, start_time_s)
+    ground = np.asarray(terrain.height_at(pts[:, 0], pts[:, 1]), dtype=float)
+    if profile.is_air:
+        assert profile.air is not None
+        pts[:, 2] = np.maximum(pts[:, 2], ground + profile.air.cruise_agl_m)
+    else:
+        pts[:, 2] = ground
+
+    if pts.shape[0] == 1:
+        pts = np.vstack([pts, pts])
+        ground = np.concatenate([ground, ground])
+    turns = _turn_points(pts[:, :2])
+
+    # greedy line-of-sight shortcuts over the turn points
+    keep = [int(turns[0])]
+    t_s = 0.0
+    k = 0
+    while k < len(turns) - 1:
+        best = k + 1
+        if shortcut:
+            j = k + 2
+            while j < len(turns):
+                seg = chk.segment(pts[turns[k]], pts[turns[j]], t_s)
+                if not chk.valid(seg):
+                    break
+                best = j
+                j += 1
+        seg = chk.segment(pts[turns[k]], pts[turns[best]], t_s)
+        t_s += seg.duration_s
+        keep.append(int(turns[best]))
+        k = best
+
+    idx = _finalise(keep, pts, ground, chk, profile)
+    return _route(idx, pts, ground, chk, profile)
+
+
+def _raise_altitudes(idx: list[int], z: np.ndarray, pts: np.ndarray, chk: _Checker, profile: VehicleProfile) -> None:
+    """Raise both ends of every segment whose terrain clearance dips below min_agl (in place)."""
+    min_agl = profile.air.min_agl_m
+    for _ in range(50):
+        changed = False
+        for a, b in zip(idx[:-1], idx[1:]):
+            p = np.array([pts[a, 0], pts[a, 1], z[a]])
+            q = np.array([pts[b, 0], pts[b, 1], z[b]])
+            seg = chk.segment(p, q, 0.0)
+            deficit = min_agl - seg.agl_min_m
+            if deficit > 1e-6:
+                z[a] += deficit + 0.01
+                z[b] += deficit + 0.01
+                changed = True
+        if not changed:
+            return
+
+
+def _finalise(keep: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker,
+              profile: VehicleProfile) -> list[int]:
+    """Fix altitudes, re-check every segment, undo shortcuts that fail; returns the indices."""
+    idx = list(keep)
+    for _ in range(len(pts) + 1):
+        z = pts[:, 2].copy()
+        if profile.is_air:
+            _raise_altitudes(idx, z, pts, chk, profile)
+        t_s = 0.0
+        bad = None
+        for n, (a, b) in enumerate(zip(idx[:-1], idx[1:])):
+            seg = chk.segment(np.array([pts[a, 0], pts[a, 1], z[a]]), np.array([pts[b, 0], pts[b, 1], z[b]]), t_s)
+            t_s += seg.duration_s
+            if b - a > 1 and seg.clearance_m < chk.sep_m:  # a shortcut that no longer clears obstacles
+                bad = n
+                break
+        if bad is None:
+            pts[:, 2] = z
+            return idx
+        a, b = idx[bad], idx[bad + 1]
+        inner = [i for i in _turn_points(pts[a:b + 1, :2]) + a if a < i < b] or list(range(a + 1, b))
+        idx = idx[:bad + 1] + inner + idx[bad + 1:]
+    pts[:, 2] = z
+    return idx
+
+
+def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, profile: VehicleProfile) -> WaypointRoute:
+    veh = profile.vehicle
+    xyz = pts[idx].copy()
+    times = [0.0]
+    length = energy = 0.0
+    clearance = math.inf
+    agl_min, agl_max, slope_max = math.inf, -math.inf, 0.0
+    valid = True
+    for a, b in zip(range(len(idx) - 1), range(1, len(idx))):
+        seg = chk.segment(xyz[a], xyz[b], times[-1])
+        times.append(times[-1] + seg.duration_s)
+        clearance = min(clearance, seg.clearance_m)
+        agl_min, agl_max = min(agl_min, seg.agl_min_m), max(agl_max, seg.agl_max_m)
+        slope_max = max(slope_max, seg.slope_max_deg)
+        valid &= chk.valid(seg)
+        if profile.is_air:
+            a_ = profile.air
+            dz = float(xyz[b, 2] - xyz[a, 2])
+            length += math.hypot(seg.horizontal_m, dz)
+            energy += float(multirotor_edge_energy_j(seg.horizontal_m, dz, speed_m_s=veh.cruise_speed_m_s,
+                                                     climb_rate_m_s=a_.climb_rate_m_s,
+                                                     descent_rate_m_s=a_.descent_rate_m_s, mass_kg=veh.mass_kg,
+                                                     params=profile.multirotor_energy))
+        else:
+            ds = seg.horizontal_m / (seg.x.size - 1)
+            dh = np.diff(seg.ground)
+            pieces = np.hypot(ds, dh)
+            length += float(np.sum(pieces))
+            energy += float(np.sum(ground_edge_energy_j(pieces, np.arctan2(dh, ds), speed_m_s=veh.cruise_speed_m_s,
+                                                        mass_kg=veh.mass_kg, params=profile.ground_energy)))
+    if profile.is_air:
+        a_ = profile.air
+        kw = dict(speed_m_s=veh.cruise_speed_m_s, climb_rate_m_s=a_.climb_rate_m_s,
+                  descent_rate_m_s=a_.descent_rate_m_s, mass_kg=veh.mass_kg, params=profile.multirotor_energy)
+        energy += float(multirotor_edge_energy_j(0.0, xyz[0, 2] - ground[idx[0]], **kw))  # take-off
+        if a_.end_action == "land":
+            energy += float(multirotor_edge_energy_j(0.0, -(xyz[-1, 2] - ground[idx[-1]]), **kw))
+    else:
+        agl_min = agl_max = 0.0
+    return WaypointRoute(xyz_m=xyz, ground_m=ground[idx].copy(), times_s=np.asarray(times), path_index=np.asarray(idx),
+                         length_m=length, energy_j=energy, min_clearance_m=clearance,
+                         min_agl_m=float(agl_min) if math.isfinite(agl_min) else 0.0,
+                         max_agl_m=float(agl_max) if math.isfinite(agl_max) else 0.0,
+                         max_slope_deg=slope_max, turns=count_heading_changes(xyz), valid=bool(valid))
