@@ -1,0 +1,352 @@
+"""The closed loop: plan → move → sense → assess → re-plan, in simulated time.
+
+A kinematic vehicle follows the planned route at the profile's cruise speed (the planner's
+arrival times), the moving obstacles move at constant velocity (their speeds set by the
+scenario's speed mode), and every ``tick_s``:
+
+1. the vehicle advances along its route; separations to every obstacle are sampled on the way
+   (``substeps`` points per tick) and a collision is counted when one drops below zero (surface
+   to surface, i.e. centre distance below the sum of the radii);
+2. the moving obstacles within ``sensing_range_m`` are sensed (position and velocity, the
+   constant-velocity prediction of :mod:`gdgaco_mav.world.threat`);
+3. each sensed obstacle is assessed against the remaining route; when one is a current threat
+   (``act``) and re-planning is on and ``min_interval_s`` has passed, the planner re-plans from
+   the current position with the sensed obstacles, warm-started from the previous result's
+   pheromone. The new route replaces the old one only if it passes its own check (no conflict
+   with any sensed obstacle's prediction); otherwise the obstacles are inflated by the distance
+   a node check can miss between two arrival times and the planner is asked again; if that
+   fails too the old route is kept and the failure counted.
+
+No wall clock drives anything: simulated time advances by ``tick_s``; planning time is measured
+(``plan_time_s`` of the planner) and reported, not simulated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
+from gdgaco_mav.errors import InvalidProblemError
+from gdgaco_mav.plan import PlanResult, Problem, build_problem, plan
+from gdgaco_mav.sim.scenario import ScenarioWorld
+from gdgaco_mav.world.encounter import route_from
+from gdgaco_mav.world.obstacles import MovingObstacle
+from gdgaco_mav.world.threat import Assessment, ThreatLevel, ThreatMonitor, assess
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RunMetrics:
+    """What one closed-loop run measured (``simulate --json`` prints these)."""
+
+    run: int
+    seed: int
+    planner: str
+    replanning: bool
+    status: str  #: "reached_goal", "timeout" or "no_initial_path: <reason>"
+    reached_goal: bool
+    executed_length_m: float
+    energy_j: float
+    min_separation_m: float  #: surface to surface, least over every obstacle and time
+    min_separation_by_obstacle_m: dict[str, float]
+    collisions: int  #: separation dropping below zero (one per obstacle and contact)
+    replans: int  #: re-plans adopted
+    failed_replans: int  #: re-plans attempted whose route was not adopted
+    threats: int  #: ticks at which some obstacle was a current threat (act)
+    logged_threats: int  #: LOW levels raised (C_Id below threshold, route clear): logged only
+    planning_time_s: float  #: total, initial plan included
+    initial_plan_time_s: float
+    replan_time_s: tuple[float, ...]  #: per attempted re-plan (all planner calls of it summed)
+    mission_time_s: float  #: simulated time at the goal (or when the run stopped)
+
+    def to_json(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["replan_time_s"] = list(self.replan_time_s)
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+@dataclass(slots=True)
+class RunTrace:
+    """What a plot needs: the flown track, the routes, the re-plans and the obstacles' tracks."""
+
+    times_s: list[float] = field(default_factory=list)
+    xyz_m: list[np.ndarray] = field(default_factory=list)
+    routes: list[np.ndarray] = field(default_factory=list)  #: each adopted route (N, 3)
+    replan_xyz_m: list[np.ndarray] = field(default_factory=list)
+    obstacle_xy_m: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RunResult:
+    metrics: RunMetrics
+    trace: RunTrace
+
+
+# --- helpers ------------------------------------------------------------------------------
+def _route_position(route_p: np.ndarray, route_t: np.ndarray, t: np.ndarray) -> np.ndarray:
+    t = np.clip(np.asarray(t, dtype=float), route_t[0], route_t[-1])
+    return np.stack([np.interp(t, route_t, route_p[:, k]) for k in range(3)], axis=-1)
+
+
+def _route_velocity(route_p: np.ndarray, route_t: np.ndarray, t: float) -> np.ndarray:
+    if len(route_t) < 2 or t >= route_t[-1]:
+        return np.zeros(3)
+    j = int(np.clip(np.searchsorted(route_t, t, side="right"), 1, len(route_t) - 1))
+    return (route_p[j] - route_p[j - 1]) / (route_t[j] - route_t[j - 1])
+
+
+def _inflated(obs: list[MovingObstacle], margin_m: float) -> list[MovingObstacle]:
+    return [dataclasses.replace(o, radius_m=o.radius_m + margin_m) for o in obs] if margin_m > 0 else list(obs)
+
+
+def _piece_energy_j(world: ScenarioWorld, p: np.ndarray) -> float:
+    """Energy of flying/driving the polyline ``p`` at cruise speed (the profile's power model)."""
+    if len(p) < 2:
+        return 0.0
+    d = np.diff(p, axis=0)
+    h = np.hypot(d[:, 0], d[:, 1])
+    dz = d[:, 2]
+    keep = (h > 0) | (dz != 0)
+    h, dz = h[keep], dz[keep]
+    if len(h) == 0:
+        return 0.0
+    veh = world.profile.vehicle
+    if world.profile.is_air:
+        air = world.profile.air
+        e = multirotor_edge_energy_j(h, dz, speed_m_s=veh.cruise_speed_m_s, climb_rate_m_s=air.climb_rate_m_s,
+                                     descent_rate_m_s=air.descent_rate_m_s, mass_kg=veh.mass_kg,
+                                     params=world.profile.multirotor_energy)
+    else:
+        e = ground_edge_energy_j(np.hypot(h, dz), np.arctan2(dz, np.maximum(h, 1e-12)), speed_m_s=veh.cruise_speed_m_s,
+                                 mass_kg=veh.mass_kg, params=world.profile.ground_energy)
+    return float(np.sum(e))
+
+
+class _Loop:
+    """State of one run (kept in one object so the steps stay small functions)."""
+
+    def __init__(self, world: ScenarioWorld, *, planner: str, seed: int, run: int, replanning: bool,
+                 substeps: int) -> None:
+        self.world = world
+        self.sc = world.scenario
+        self.planner = planner
+        self.seed = seed
+        self.run = run
+        self.replanning = replanning
+        self.substeps = max(1, substeps)
+        veh = world.profile.vehicle
+        self.vehicle_radius_m = veh.radius_m
+        self.clearance_m = veh.clearance_m
+        self.speed_m_s = veh.cruise_speed_m_s
+        self.params = self.sc.planner_params
+        rp = self.sc.replan
+        self.replan_params = (dataclasses.replace(self.params, iterations=rp.iterations) if rp.iterations
+                              else self.params)
+        self.monitor = ThreatMonitor(self.sc.threat)
+        self.trace = RunTrace()
+        self.min_sep = {o.id: math.inf for o in world.obstacles}
+        self.in_contact = {o.id: False for o in world.obstacles}
+        self.collisions = 0
+        self.replans = 0
+        self.failed = 0
+        self.threat_ticks = 0
+        self.logged = 0
+        self.replan_times: list[float] = []
+        self.last_replan_s = -math.inf
+        self.length_m = 0.0
+        self.energy_j = 0.0
+        self.problem: Problem | None = None
+        self.result: PlanResult | None = None
+        self.route_p = np.zeros((0, 3))
+        self.route_t = np.zeros(0)
+        self.n_plans = 0
+
+    # sensing -----------------------------------------------------------------------------
+    def sensed(self, t: float, pos: np.ndarray) -> list[MovingObstacle]:
+        rng = self.sc.threat.sensing_range_m
+        out = []
+        for o in self.world.moving_obstacles:
+            d = float(o.signed_distance_at(t, pos[0], pos[1], pos[2])) - self.vehicle_radius_m
+            if d <= rng:
+                out.append(o)
+        return out
+
+    # planning ----------------------------------------------------------------------------
+    def initial_plan(self) -> PlanResult:
+        w = self.world
+        start_xyz = np.array([w.start_xy[0], w.start_xy[1], float(w.terrain.height_at(*w.start_xy))])
+        sensed = self.sensed(0.0, start_xyz)
+        self.problem = build_problem(w.terrain, w.profile, w.start_xy, w.goal_xy,
+                                     obstacles=tuple(w.static_obstacles) + tuple(sensed), start_time_s=0.0,
+                                     params=self.params)
+        res = plan(self.problem, planner=self.planner, params=self.params, seed=self.seed)
+        self.n_plans += 1
+        if res.ok:
+            self.result = res
+            self.route_p = np.asarray(res.xyz_m, dtype=float)
+            self.route_t = np.asarray(res.times_s, dtype=float)
+            self.trace.routes.append(self.route_p.copy())
+        return res
+
+    def _conflicts(self, route_p: np.ndarray, route_t: np.ndarray, t: float, pos: np.ndarray,
+                   sensed: list[MovingObstacle]) -> int:
+        vel = _route_velocity(route_p, route_t, t)
+        n = 0
+        for o in sensed:
+            a = assess(o, t, pos, vel, route_p, route_t, params=dataclasses.replace(self.sc.threat, cid_threshold=math.inf),
+                       vehicle_radius_m=self.vehicle_radius_m, clearance_m=self.clearance_m)
+            n += a.route_conflict
+        return n
+
+    def replan(self, t: float, pos: np.ndarray, sensed: list[MovingObstacle]) -> bool:
+        """Try to replace the route; True when a new route was adopted."""
+        assert self.problem is not None
+        res_m = self.world.terrain.resolution_m
+        spent = 0.0
+        adopted = False
+        # starts to try: here, then the next waypoint of the current route
+        starts: list[tuple[np.ndarray, float, np.ndarray, np.ndarray]] = [(pos, t, pos[None, :], np.array([t]))]
+        j = int(np.searchsorted(self.route_t, t, side="right"))
+        if j < len(self.route_t) - 1:
+            head_p = np.vstack([pos, self.route_p[j]])
+            head_t = np.array([t, self.route_t[j]])
+            starts.append((self.route_p[j], float(self.route_t[j]), head_p, head_t))
+        for frac in (0.0, 0.5, 1.0):
+            for sp, st, head_p, head_t in starts:
+                v_max = max((o.speed_m_s for o in sensed), default=0.0)
+                margin = frac * 0.5 * res_m * math.sqrt(2.0) * (1.0 + v_max / self.speed_m_s)
+                try:
+                    pb = self.problem.with_start((float(sp[0]), float(sp[1])), start_time_s=st,
+                                                 moving_obstacles=_inflated(sensed, margin))
+                except InvalidProblemError:
+                    continue
+                r = plan(pb, planner=self.planner, params=self.replan_params,
+                         seed=self.seed + 1 + self.n_plans, time_budget_s=self.sc.replan.time_budget_s,
+                         warm_start=self.result if (self.sc.replan.warm_start and self.planner == "gdgaco") else None)
+                self.n_plans += 1
+                spent += r.plan_time_s
+                if not r.ok:
+                    continue
+                rp = np.asarray(r.xyz_m, dtype=float)
+                rt = np.asarray(r.times_s, dtype=float)
+                # join: from where the head ends to the new route's first node at cruise speed
+                lead = float(np.linalg.norm(rp[0] - head_p[-1])) / self.speed_m_s
+                new_p = np.vstack([head_p, rp]) if lead > 0 else np.vstack([head_p[:-1], rp])
+                new_t = np.concatenate([head_t, rt - rt[0] + head_t[-1] + lead]) if lead > 0 else \
+                    np.concatenate([head_t[:-1], rt - rt[0] + head_t[-1]])
+                keep = np.concatenate([[True], np.diff(new_t) > 1e-9])
+                new_p, new_t = new_p[keep], new_t[keep]
+                if self._conflicts(new_p, new_t, t, pos, sensed):
+                    continue
+                self.result = r
+                self.route_p, self.route_t = new_p, new_t
+                adopted = True
+                break
+            if adopted:
+                break
+        self.replan_times.append(spent)
+        self.last_replan_s = t
+        if adopted:
+            self.replans += 1
+            self.trace.routes.append(self.route_p.copy())
+            self.trace.replan_xyz_m.append(pos.copy())
+            log.info("t=%.1f s: re-planned around %s (%.3f s planning)", t, ", ".join(o.id for o in sensed), spent)
+        else:
+            self.failed += 1
+            log.info("t=%.1f s: re-plan failed, keeping the route", t)
+        return adopted
+
+    # moving and measuring -----------------------------------------------------------------
+    def advance(self, t0: float, t1: float) -> np.ndarray:
+        """Move along the route from t0 to t1; account length, energy, separations."""
+        inner = self.route_t[(self.route_t > t0) & (self.route_t < t1)]
+        ts = np.unique(np.concatenate([np.linspace(t0, t1, self.substeps + 1), inner]))
+        pts = _route_position(self.route_p, self.route_t, ts)
+        seg = np.diff(pts, axis=0)
+        self.length_m += float(np.sum(np.linalg.norm(seg, axis=1)))
+        self.energy_j += _piece_energy_j(self.world, pts)
+        x, y, z = pts[1:, 0], pts[1:, 1], pts[1:, 2]
+        for o in self.world.static_obstacles:
+            self._separation(o.id, np.asarray(o.signed_distance(x, y, z), dtype=float) - self.vehicle_radius_m)
+        for o in self.world.moving_obstacles:
+            self._separation(o.id, np.asarray(o.signed_distance_at(ts[1:], x, y, z), dtype=float) - self.vehicle_radius_m)
+        return pts[-1]
+
+    def _separation(self, oid: str, sep: np.ndarray) -> None:
+        self.min_sep[oid] = min(self.min_sep[oid], float(sep.min()))
+        contact = sep < 0.0
+        prev = np.concatenate([[self.in_contact[oid]], contact[:-1]])
+        self.collisions += int(np.sum(contact & ~prev))
+        self.in_contact[oid] = bool(contact[-1])
+
+    def record(self, t: float, pos: np.ndarray) -> None:
+        self.trace.times_s.append(t)
+        self.trace.xyz_m.append(pos.copy())
+        for o in self.world.moving_obstacles:
+            x, y, _ = o.position_at(t)
+            self.trace.obstacle_xy_m.setdefault(o.id, []).append((float(x), float(y)))
+
+    def metrics(self, status: str, reached: bool, t: float, initial_s: float) -> RunMetrics:
+        min_all = min(self.min_sep.values(), default=math.inf)
+        return RunMetrics(run=self.run, seed=self.seed, planner=self.planner, replanning=self.replanning,
+                          status=status, reached_goal=reached, executed_length_m=self.length_m,
+                          energy_j=self.energy_j, min_separation_m=min_all,
+                          min_separation_by_obstacle_m=dict(self.min_sep), collisions=self.collisions,
+                          replans=self.replans, failed_replans=self.failed, threats=self.threat_ticks,
+                          logged_threats=self.logged, planning_time_s=initial_s + sum(self.replan_times),
+                          initial_plan_time_s=initial_s, replan_time_s=tuple(self.replan_times), mission_time_s=t)
+
+
+def run_closed_loop(world: ScenarioWorld, *, planner: str | None = None, seed: int | None = None, run: int = 0,
+                    replanning: bool | None = None, substeps: int = 4) -> RunResult:
+    """One closed-loop run of a materialised scenario (see the module docstring).
+
+    ``planner`` defaults to the scenario's, ``seed`` to the scenario's seed + ``run``,
+    ``replanning`` to ``[replan] enabled`` (False flies the first plan open loop).
+    """
+    sc = world.scenario
+    planner = planner or sc.planner
+    seed = sc.seed + run if seed is None else seed
+    replanning = sc.replan.enabled if replanning is None else replanning
+    L = _Loop(world, planner=planner, seed=seed, run=run, replanning=replanning, substeps=substeps)
+    first = L.initial_plan()
+    if not first.ok:
+        m = L.metrics(f"no_initial_path: {first.reason or first.status.name.lower()}", False, 0.0, first.plan_time_s)
+        return RunResult(metrics=m, trace=L.trace)
+    t = 0.0
+    pos = L.route_p[0].copy()
+    L.record(t, pos)
+    tick = sc.tick_s
+    reached = False
+    while t < sc.max_time_s:
+        t1 = min(t + tick, sc.max_time_s)
+        pos = L.advance(t, t1)
+        t = t1
+        L.record(t, pos)
+        if t >= L.route_t[-1]:
+            reached = True
+            t = float(L.route_t[-1])
+            break
+        sensed = L.sensed(t, pos)
+        if not sensed:
+            L.monitor.update([], t)
+            continue
+        rest_p, rest_t = route_from(L.route_p, L.route_t, t)
+        vel = _route_velocity(L.route_p, L.route_t, t)
+        raw = [assess(o, t, pos, vel, rest_p, rest_t, params=sc.threat, vehicle_radius_m=L.vehicle_radius_m,
+                      clearance_m=L.clearance_m) for o in sensed]
+        before = {a.obstacle_id: L.monitor.level_of(a.obstacle_id) for a in raw}
+        held: list[Assessment] = L.monitor.update(raw, t)
+        L.logged += sum(1 for a in held if a.raw_level == ThreatLevel.LOW and before[a.obstacle_id] < ThreatLevel.LOW)
+        if any(a.act for a in held):
+            L.threat_ticks += 1
+            if replanning and t - L.last_replan_s >= sc.replan.min_interval_s:
+                L.replan(t, pos, sensed)
+    status = "reached_goal" if reached else "timeout"
+    return RunResult(metrics=L.metrics(status, reached, t, first.plan_time_s), trace=L.trace)
