@@ -27,7 +27,7 @@ class FaultConfig:
     delay_tx_s: float = 0.0  #: fixed extra latency of every sent frame
     corrupt_tx: float = 0.0  #: sent frames with one byte flipped (bad CRC at the receiver)
     nack: tuple[tuple[int, int], ...] = ()  #: answer item seq with MISSION_ACK ERROR, ``times`` times
-    interferer: bool = False  #: a second ground station (sysid 245) that downloads and tries to upload
+    interferer: bool = False  #: a second ground station (sysid 252) that downloads and tries to upload
     seed: int = 0
 
     def __post_init__(self) -> None:
