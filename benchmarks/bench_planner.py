@@ -1,0 +1,261 @@
+"""Planner benchmark: GDGACO vs the exact optimum (A*, scipy Dijkstra) on real SRTM3 windows.
+
+Prints, per window, the median over seeds of GDGACO's length / energy / objective divided by the
+optimum's, their spread, and the plan time next to A* and scipy's csgraph Dijkstra on the same
+graph in the same run; then a full-tile run (start and goal >= 60 km apart, peak memory of a
+fresh process) and the first-plan compile cost in a fresh process.
+
+    .venv/bin/python benchmarks/bench_planner.py              # windows + full tile + compile
+    .venv/bin/python benchmarks/bench_planner.py --ablation   # + the ablation table
+    .venv/bin/python benchmarks/bench_planner.py --quick      # 5 seeds, windows only
+
+Figures are noisy on a shared 2-core machine; medians are reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO.parent / "shared" / "data" / "srtm3"
+
+#: (label, tile, (row0, col0) of the 100x100 window in the loaded tile grid)
+WINDOWS = [
+    ("flat N52E021", "N52E021.hgt", (550, 550)),
+    ("rolling N50E008", "N50E008.hgt", (300, 250)),
+    ("mountainous N44W072", "N44W072.hgt", (400, 500)),
+]
+FULL_TILE = "N50E008.hgt"
+
+
+def _load(tile: str):
+    from gdgaco_mav.geo.dem import load_terrain
+    return load_terrain(DATA / tile)
+
+
+def _endpoints(problem_factory, terrain, profile, corners):
+    """Nearest cells to the given corners that lie in the goal's connected component."""
+    from gdgaco_mav.geo.slope import traversable_mask
+    mask = traversable_mask(terrain, profile.vehicle)
+    ny, nx = terrain.shape
+    (r0, c0), (r1, c1) = corners
+    rr, cc = np.nonzero(mask)
+    order_goal = np.argsort((rr - r1) ** 2 + (cc - c1) ** 2)
+    goal = (int(rr[order_goal[0]]), int(cc[order_goal[0]]))
+    gx, gy = terrain.cell_center_xy(*goal)
+    sx, sy = terrain.cell_center_xy(r0, c0)
+    p = problem_factory((float(sx), float(sy)), (float(gx), float(gy)))
+    h = p.cost_to_go().reshape(ny, nx)
+    rr, cc = np.nonzero(np.isfinite(h))
+    k = np.argmin((rr - r0) ** 2 + (cc - c0) ** 2)
+    sx, sy = terrain.cell_center_xy(int(rr[k]), int(cc[k]))
+    return (float(sx), float(sy)), (float(gx), float(gy))
+
+
+def _scipy_dijkstra(problem):
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+    rows, dirs = np.nonzero(problem.nbr >= 0)
+    g = csr_matrix((problem.cost[rows, dirs], (rows, problem.nbr[rows, dirs])),
+                   shape=(problem.n_nodes, problem.n_nodes))
+    t0 = time.perf_counter()
+    dist = dijkstra(g, indices=problem.start, min_only=True)
+    return float(dist[problem.goal]), time.perf_counter() - t0
+
+
+def _runs(problem, params, seeds, ref):
+    from gdgaco_mav.plan import path_cost, plan
+    rows = []
+    for s in seeds:
+        r = plan(problem, params=params, seed=s)
+        if not r.ok:
+            rows.append(dict(ok=False, time=r.plan_time_s, it=r.iterations))
+            continue
+        nodes = np.array([problem.node_of(*c) for c in r.cells])
+        rows.append(dict(ok=True, L=r.length_m / ref.length_m, E=r.energy_j / ref.energy_j,
+                         C=path_cost(problem, nodes) / path_cost(problem, [problem.node_of(*c) for c in ref.cells]),
+                         length=r.length_m, energy=r.energy_j, turns=r.turns, time=r.plan_time_s, it=r.iterations))
+    return rows
+
+
+def _summary(rows):
+    ok = [r for r in rows if r["ok"]]
+    out = dict(success=f"{len(ok)}/{len(rows)}", time_ms=1e3 * statistics.median(r["time"] for r in rows),
+               it=statistics.median(r["it"] for r in rows))
+    if ok:
+        lengths = [r["length"] for r in ok]
+        out.update(L=statistics.median(r["L"] for r in ok), E=statistics.median(r["E"] for r in ok),
+                   C=statistics.median(r["C"] for r in ok),
+                   std_pct=100 * statistics.pstdev(lengths) / statistics.mean(lengths),
+                   turns=statistics.median(r["turns"] for r in ok),
+                   energy_kj=statistics.median(r["energy"] for r in ok) / 1e3)
+    return out
+
+
+def _fmt(name, s):
+    if "L" not in s:
+        return f"  {name:<22} success {s['success']}, time {s['time_ms']:.1f} ms"
+    return (f"  {name:<22} L/opt {s['L']:.4f}  E/opt {s['E']:.4f}  cost/opt {s['C']:.4f}  std {s['std_pct']:.2f}%"
+            f"  turns {s['turns']:.0f}  time {s['time_ms']:.1f} ms  it {s['it']:.0f}  ok {s['success']}")
+
+
+def window_bench(seeds, ablation):
+    from gdgaco_mav.config import PlannerParams, load_vehicle
+    from gdgaco_mav.plan import build_problem, plan
+    ugv = load_vehicle("ugv")
+    base = PlannerParams()
+    variants = {"default": base}
+    if ablation:
+        variants.update({
+            "paper": dataclasses.replace(base, mode="paper"),
+            "default, gain off": dataclasses.replace(base, gain=False),
+            "paper, gain off": dataclasses.replace(base, mode="paper", gain=False),
+            "default, energy off": dataclasses.replace(base, energy_weight=0.0),
+            "paper, energy off": dataclasses.replace(base, mode="paper", energy_weight=0.0),
+        })
+    table = []
+    for label, tile, (r0, c0) in WINDOWS:
+        full = _load(tile)
+        t = full.window(r0, r0 + 100, c0, c0 + 100)
+        from gdgaco_mav.geo.slope import traversable_mask
+        blocked = 1.0 - traversable_mask(t, ugv.vehicle).mean()
+        relief = float(t.elevation_m.max() - t.elevation_m.min())
+        start, goal = _endpoints(lambda s, g: build_problem(t, ugv, s, g), t, ugv, ((3, 3), (96, 96)))
+        print(f"\n{label}: 100x100 x {t.resolution_m:.1f} m, relief {relief:.0f} m, "
+              f"{100 * blocked:.1f} % cells outside the slope band")
+        for vname, params in variants.items():
+            t0 = time.perf_counter()
+            p = build_problem(t, ugv, start, goal, params=params)
+            build_s = time.perf_counter() - t0
+            p.cost_to_go()
+            astar_t = []
+            for _ in range(5):
+                ref = plan(p, planner="astar")
+                astar_t.append(ref.plan_time_s)
+            sp_cost, sp_t = _scipy_dijkstra(p)
+            rows = _runs(p, params, seeds, ref)
+            s = _summary(rows)
+            if vname == "default":
+                print(f"  optimum: length {ref.length_m:.0f} m, energy {ref.energy_j / 1e3:.1f} kJ, "
+                      f"{len(ref.cells)} cells; A* {1e3 * statistics.median(astar_t):.1f} ms, "
+                      f"scipy dijkstra {1e3 * sp_t:.1f} ms (same cost: "
+                      f"{math.isclose(sp_cost, ref.history[0][0], rel_tol=1e-9)}); build_problem {1e3 * build_s:.1f} ms")
+            print(_fmt(vname, s))
+            table.append(dict(window=label, variant=vname, **s, astar_ms=1e3 * statistics.median(astar_t),
+                              scipy_ms=1e3 * sp_t))
+    return table
+
+
+def full_tile(seeds_n: int):
+    """Run in a fresh process so that ru_maxrss is this run's peak."""
+    from gdgaco_mav.config import PlannerParams, load_vehicle
+    from gdgaco_mav.plan import build_problem, plan
+    ugv = load_vehicle("ugv")
+    t = _load(FULL_TILE)
+    ny, nx = t.shape
+    start, goal = _endpoints(lambda s, g: build_problem(t, ugv, s, g), t, ugv, ((20, 20), (ny - 21, nx - 21)))
+    dist_km = math.dist(start, goal) / 1e3
+    rss = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # noqa: E731
+    rss_loaded = rss()
+    import gc
+    import tracemalloc
+    gc.collect()
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    p = build_problem(t, ugv, start, goal)
+    build_s = time.perf_counter() - t0
+    first = plan(p, seed=0)  # pays the cost-to-go (reverse Dijkstra) of this problem
+    _cur, traced_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    t0 = time.perf_counter()
+    p._cache.clear()
+    p.cost_to_go()
+    h_s = time.perf_counter() - t0
+    graph_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.length_m, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
+    ref = plan(p, planner="astar")
+    rows = _runs(p, PlannerParams(), list(range(seeds_n)), ref)
+    rss_planned = rss()
+    sp_cost, sp_t = _scipy_dijkstra(p)
+    s = _summary(rows)
+    return dict(shape=[ny, nx], res=t.resolution_m, dist_km=dist_km, build_s=build_s, h_s=h_s,
+                first_plan_s=first.plan_time_s, astar_s=ref.plan_time_s, scipy_s=sp_t,
+                scipy_same=math.isclose(sp_cost, ref.history[0][0], rel_tol=1e-9),
+                opt_len_km=ref.length_m / 1e3, summary=s, rss_loaded_mb=rss_loaded, rss_planned_mb=rss_planned,
+                rss_final_mb=rss(), graph_mb=graph_mb, traced_peak_mb=traced_peak / 2 ** 20, cells=len(ref.cells))
+
+
+def compile_cost():
+    """First and second plan in a fresh process (numba cache on disk as it is after any run)."""
+    code = (
+        "import time,numpy as np\n"
+        "t0=time.perf_counter()\n"
+        "from gdgaco_mav.config import load_vehicle\n"
+        "from gdgaco_mav.geo.terrain import Terrain\n"
+        "from gdgaco_mav.geo.frame import LocalFrame\n"
+        "from gdgaco_mav.plan import build_problem, plan\n"
+        "imp=time.perf_counter()-t0\n"
+        "z=np.add.outer(np.arange(100.),np.arange(100.)).astype(np.float32)\n"
+        "t=Terrain(elevation_m=z,resolution_m=90.,x_min_m=0,y_max_m=9000,frame=LocalFrame(origin_lat_deg=50,origin_lon_deg=8))\n"
+        "p=build_problem(t,load_vehicle('ugv'),(45,8955),(8955,45))\n"
+        "out=[]\n"
+        "for pl in ('gdgaco','gdgaco','astar','astar'):\n"
+        "    t0=time.perf_counter(); plan(p,planner=pl,seed=0); out.append(time.perf_counter()-t0)\n"
+        "print(imp,*out)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
+    imp, g1, g2, a1, a2 = map(float, res.stdout.split())
+    return dict(import_s=imp, gdgaco_first_s=g1, gdgaco_second_s=g2, astar_first_s=a1, astar_second_s=a2)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--ablation", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="5 seeds, windows only")
+    ap.add_argument("--full-tile-only", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.full_tile_only:
+        print(json.dumps(full_tile(args.seeds)))
+        return 0
+    seeds = list(range(5 if args.quick else args.seeds))
+    # warm the JIT once so that no window pays the compilation
+    compile_info = compile_cost()
+    window_bench(seeds, args.ablation)
+    if args.quick:
+        return 0
+    print(f"\nfull tile {FULL_TILE} (fresh process, {args.seeds} seeds):")
+    res = subprocess.run([sys.executable, __file__, "--full-tile-only", "--seeds", str(args.seeds)],
+                         capture_output=True, text=True, cwd=REPO)
+    if res.returncode != 0:
+        print(res.stderr)
+        return 1
+    f = json.loads(res.stdout.strip().splitlines()[-1])
+    print(f"  grid {f['shape'][0]}x{f['shape'][1]} x {f['res']:.1f} m, start-goal {f['dist_km']:.1f} km, "
+          f"optimum {f['opt_len_km']:.1f} km over {f['cells']} cells")
+    print(f"  build_problem {f['build_s']:.2f} s, cost-to-go (reverse Dijkstra) {f['h_s']:.2f} s, "
+          f"A* {f['astar_s']:.2f} s, scipy dijkstra {f['scipy_s']:.2f} s (same cost: {f['scipy_same']})")
+    print(f"  gdgaco first plan on the new problem (cost-to-go included) {f['first_plan_s']:.2f} s")
+    print(_fmt("gdgaco default", f["summary"]) + " (later seeds reuse the cached cost-to-go)")
+    print(f"  peak RSS: after loading the tile {f['rss_loaded_mb']:.0f} MB, after build + GDGACO + A* "
+          f"{f['rss_planned_mb']:.0f} MB, after scipy's CSR copy {f['rss_final_mb']:.0f} MB; "
+          f"graph arrays {f['graph_mb']:.0f} MB; peak of the planner's own allocations (tracemalloc, "
+          f"build_problem + first plan) {f['traced_peak_mb']:.0f} MB")
+    print("\nfirst plan in a fresh process (numba cache=True, cache present):")
+    c = compile_info
+    print(f"  import {c['import_s']:.2f} s; gdgaco first {c['gdgaco_first_s']:.3f} s, then {c['gdgaco_second_s']:.4f} s;"
+          f" astar first {c['astar_first_s']:.3f} s, then {c['astar_second_s']:.4f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
