@@ -192,10 +192,21 @@ class ThreatParams:
     track_expiry_s: float = 10.0
     max_plausible_speed_m_s: float = 350.0
     sensing_range_m: float = 2000.0
+    #: a report further than this (+ tolerance × elapsed s) from its track's prediction is rejected
+    track_position_tolerance_m: float = 100.0
+    track_velocity_tolerance_m_s: float = 30.0
+    track_reset_after: int = 3  #: consecutive rejections after which a track restarts from the latest report
+    traffic_radius_m: float = 30.0  #: safety radius given to a traffic track (ADS-B carries no size)
 
     def __post_init__(self) -> None:
         _check(self.dt_s > 0 and self.cid_threshold > 0, "dt_s/cid_threshold: must be > 0")
         _check(self.hold_s >= 0 and self.track_expiry_s > 0, "hold_s/track_expiry_s invalid")
+        _check(self.max_plausible_speed_m_s > 0 and self.sensing_range_m > 0,
+               "max_plausible_speed_m_s/sensing_range_m: must be > 0")
+        _check(self.track_position_tolerance_m >= 0 and self.track_velocity_tolerance_m_s >= 0,
+               "track_position_tolerance_m/track_velocity_tolerance_m_s: must be >= 0")
+        _check(self.track_reset_after >= 1 and self.traffic_radius_m > 0,
+               "track_reset_after >= 1 and traffic_radius_m > 0 required")
 
 
 @dataclass(**_VALUE)
