@@ -68,7 +68,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="mission conventions: ArduPilot (home at seq 0) or PX4 (default ardupilot)")
     p.add_argument("--alt-frame", default="relative", choices=("relative", "terrain", "amsl"),
                    help="altitude frame of the items (default relative to home)")
-    p.add_argument("--obstacles", metavar="FILE", help="static and moving obstacles (TOML, see docs/obstacles.md)")
+    p.add_argument("--obstacles", metavar="FILE", help="static and moving obstacles (TOML, see docs/scenarios.md)")
     p.add_argument("--out", required=True, metavar="FILE", help="mission file: .plan, .waypoints or .txt")
     p.add_argument("--report", metavar="FILE.json", help="write a JSON report of the plan")
     p.add_argument("--plot", metavar="FILE.png", help="write a picture of the plan")
