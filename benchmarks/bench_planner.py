@@ -34,7 +34,8 @@ DATA = REPO.parent / "shared" / "data" / "srtm3"
 WINDOWS = [
     ("flat N52E021", "N52E021.hgt", (550, 550)),
     ("rolling N50E008", "N50E008.hgt", (300, 250)),
-    ("mountainous N44W072", "N44W072.hgt", (400, 500)),
+    ("hilly N44W072", "N44W072.hgt", (400, 500)),
+    ("mountainous N44W072", "N44W072.hgt", (550, 450)),  # about half the cells beyond 15 degrees
 ]
 FULL_TILE = "N50E008.hgt"
 
@@ -44,23 +45,22 @@ def _load(tile: str):
     return load_terrain(DATA / tile)
 
 
-def _endpoints(problem_factory, terrain, profile, corners):
-    """Nearest cells to the given corners that lie in the goal's connected component."""
+def _endpoints(terrain, profile, corners):
+    """Cells nearest to the two corners inside the largest 8-connected traversable component."""
+    from scipy import ndimage
+
     from gdgaco_mav.geo.slope import traversable_mask
     mask = traversable_mask(terrain, profile.vehicle)
-    ny, nx = terrain.shape
-    (r0, c0), (r1, c1) = corners
-    rr, cc = np.nonzero(mask)
-    order_goal = np.argsort((rr - r1) ** 2 + (cc - c1) ** 2)
-    goal = (int(rr[order_goal[0]]), int(cc[order_goal[0]]))
-    gx, gy = terrain.cell_center_xy(*goal)
-    sx, sy = terrain.cell_center_xy(r0, c0)
-    p = problem_factory((float(sx), float(sy)), (float(gx), float(gy)))
-    h = p.cost_to_go().reshape(ny, nx)
-    rr, cc = np.nonzero(np.isfinite(h))
-    k = np.argmin((rr - r0) ** 2 + (cc - c0) ** 2)
-    sx, sy = terrain.cell_center_xy(int(rr[k]), int(cc[k]))
-    return (float(sx), float(sy)), (float(gx), float(gy))
+    labels, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    sizes[0] = 0
+    rr, cc = np.nonzero(labels == int(np.argmax(sizes)))
+    out = []
+    for r0, c0 in corners:
+        k = int(np.argmin((rr - r0) ** 2 + (cc - c0) ** 2))
+        x, y = terrain.cell_center_xy(int(rr[k]), int(cc[k]))
+        out.append((float(x), float(y)))
+    return out[0], out[1]
 
 
 def _scipy_dijkstra(problem):
@@ -110,7 +110,7 @@ def _fmt(name, s):
             f"  turns {s['turns']:.0f}  time {s['time_ms']:.1f} ms  it {s['it']:.0f}  ok {s['success']}")
 
 
-def window_bench(seeds, ablation):
+def window_bench(seeds, ablation, only=None):
     from gdgaco_mav.config import PlannerParams, load_vehicle
     from gdgaco_mav.plan import build_problem, plan
     ugv = load_vehicle("ugv")
@@ -126,12 +126,14 @@ def window_bench(seeds, ablation):
         })
     table = []
     for label, tile, (r0, c0) in WINDOWS:
+        if only and only not in label:
+            continue
         full = _load(tile)
         t = full.window(r0, r0 + 100, c0, c0 + 100)
         from gdgaco_mav.geo.slope import traversable_mask
         blocked = 1.0 - traversable_mask(t, ugv.vehicle).mean()
         relief = float(t.elevation_m.max() - t.elevation_m.min())
-        start, goal = _endpoints(lambda s, g: build_problem(t, ugv, s, g), t, ugv, ((3, 3), (96, 96)))
+        start, goal = _endpoints(t, ugv, ((3, 3), (96, 96)))
         print(f"\n{label}: 100x100 x {t.resolution_m:.1f} m, relief {relief:.0f} m, "
               f"{100 * blocked:.1f} % cells outside the slope band")
         for vname, params in variants.items():
@@ -164,7 +166,7 @@ def full_tile(seeds_n: int):
     ugv = load_vehicle("ugv")
     t = _load(FULL_TILE)
     ny, nx = t.shape
-    start, goal = _endpoints(lambda s, g: build_problem(t, ugv, s, g), t, ugv, ((20, 20), (ny - 21, nx - 21)))
+    start, goal = _endpoints(t, ugv, ((20, 20), (ny - 21, nx - 21)))
     dist_km = math.dist(start, goal) / 1e3
     rss = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # noqa: E731
     rss_loaded = rss()
@@ -222,6 +224,7 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--ablation", action="store_true")
     ap.add_argument("--quick", action="store_true", help="5 seeds, windows only")
+    ap.add_argument("--window", help="only the windows whose label contains this text")
     ap.add_argument("--full-tile-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.full_tile_only:
@@ -230,7 +233,7 @@ def main() -> int:
     seeds = list(range(5 if args.quick else args.seeds))
     # warm the JIT once so that no window pays the compilation
     compile_info = compile_cost()
-    window_bench(seeds, args.ablation)
+    window_bench(seeds, args.ablation, args.window)
     if args.quick:
         return 0
     print(f"\nfull tile {FULL_TILE} (fresh process, {args.seeds} seeds):")
