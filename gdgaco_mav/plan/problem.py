@@ -36,6 +36,7 @@ from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energ
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.geo.slope import traversable_mask
 from gdgaco_mav.geo.terrain import Terrain
+from gdgaco_mav.plan import _build_kernels as bk
 from gdgaco_mav.plan import _graph_kernels as gk
 from gdgaco_mav.world.obstacles import MovingObstacle, Obstacle, static_signed_distance
 
@@ -189,18 +190,6 @@ def _node_for(terrain: Terrain, profile: VehicleProfile, layers_agl_m: np.ndarra
     return (r * terrain.shape[1] + c) * n_layers + (_cruise_layer(profile, layers_agl_m) if profile.is_air else 0)
 
 
-def _neighbours(ny: int, nx: int, n_layers: int, dirs: np.ndarray) -> np.ndarray:
-    """(n, D) int32 neighbour ids on the grid (-1 off the grid)."""
-    rr, cc, ll = np.meshgrid(np.arange(ny), np.arange(nx), np.arange(n_layers), indexing="ij")
-    rr, cc, ll = rr.ravel(), cc.ravel(), ll.ravel()
-    nbr = np.empty((rr.size, len(dirs)), dtype=np.int32)
-    for d, (dr, dc, dl) in enumerate(dirs.tolist()):
-        r2, c2, l2 = rr + dr, cc + dc, ll + dl
-        ok = (r2 >= 0) & (r2 < ny) & (c2 >= 0) & (c2 < nx) & (l2 >= 0) & (l2 < n_layers)
-        nbr[:, d] = np.where(ok, (r2 * nx + c2) * n_layers + l2, -1)
-    return nbr
-
-
 def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[float, float],
                   goal_xy: tuple[float, float], *, obstacles: Sequence[Obstacle] = (),
                   start_time_s: float = 0.0, params: PlannerParams | None = None) -> Problem:
@@ -262,55 +251,39 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     else:
         traversable = traversable_mask(terrain, veh).ravel() & (clearance >= sep)
 
-    nbr = _neighbours(ny, nx, n_layers, dirs)
     n_dirs = len(dirs)
     speed = float(veh.cruise_speed_m_s)
-    w = params.energy_weight
+    nbr = np.empty((n, n_dirs), dtype=np.int32)
     cost = np.empty((n, n_dirs), dtype=np.float64)
     length32 = np.empty((n, n_dirs), dtype=np.float32)
     energy32 = np.empty((n, n_dirs), dtype=np.float32)
     phi = (np.where(np.isfinite(clearance), np.minimum(1.0, sep / np.maximum(clearance, 1e-9)), 0.0)
-           if static else None)
+           if static else np.zeros(1))
     if profile.is_air:
         air = profile.air
         mr = dict(speed_m_s=speed, climb_rate_m_s=air.climb_rate_m_s, descent_rate_m_s=air.descent_rate_m_s,
                   mass_kg=veh.mass_kg, params=profile.multirotor_energy)
         e_ref = float(multirotor_edge_energy_j(1.0, 0.0, **mr))
-        cell = np.arange(n) // n_layers
-        r0, c0 = np.divmod(cell, nx)
     else:
         gp = dict(speed_m_s=speed, mass_kg=veh.mass_kg, params=profile.ground_energy)
         e_ref = float(ground_edge_energy_j(1.0, 0.0, **gp))
     if not e_ref > 0:
         e_ref = 1.0
+    min_agl = float(profile.air.min_agl_m) if profile.is_air else 0.0
+    dz_t = np.empty((n_dirs, n), dtype=np.float32)
+    length_t = np.empty((n_dirs, n), dtype=np.float32)
+    bk.edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, np.ascontiguousarray(dirs), res,
+                     profile.is_air, min_agl, nbr, dz_t, length_t)
+    energy_t = np.empty((n_dirs, n), dtype=np.float32)
     for d in range(n_dirs):
-        dr, dc, _dl = (int(v) for v in dirs[d])
-        col = nbr[:, d]
-        valid = col >= 0
-        safe = np.where(valid, col, 0)
-        valid &= traversable & traversable[safe]
-        planar = res * math.hypot(dr, dc)
-        dz = node_z[safe] - node_z
-        length = np.sqrt(planar * planar + dz * dz)
+        planar = res * math.hypot(int(dirs[d, 0]), int(dirs[d, 1]))
         if profile.is_air:
-            if dr != 0 and dc != 0:
-                # the midpoint of a diagonal over the bilinear terrain of its 2x2 cells
-                ra = np.clip(r0 + dr, 0, ny - 1)
-                ca = np.clip(c0 + dc, 0, nx - 1)
-                h4 = (z_cells[cell] + z_cells[ra * nx + ca] + z_cells[r0 * nx + ca] + z_cells[ra * nx + c0]) / 4.0
-                valid &= 0.5 * (node_z + node_z[safe]) - h4 >= profile.air.min_agl_m - 1e-9
-            energy = np.asarray(multirotor_edge_energy_j(planar, dz, **mr), dtype=np.float64)
+            energy_t[d] = multirotor_edge_energy_j(planar, dz_t[d], **mr)
         else:
-            energy = np.asarray(ground_edge_energy_j(length, np.arctan2(dz, planar), **gp), dtype=np.float64)
-        c = params.g2 * ((1.0 - w) * length + w * np.maximum(energy, 0.0) / e_ref)
-        if phi is not None:
-            c += params.g1 * length * phi[safe]
-        c = np.maximum(c, 1e-9 * length)
-        c[~valid] = np.inf
-        col[~valid] = -1
-        cost[:, d] = c
-        length32[:, d] = length
-        energy32[:, d] = energy
+            energy_t[d] = ground_edge_energy_j(length_t[d], np.arctan2(dz_t[d], planar), **gp)
+    bk.edge_cost(nbr, length_t, energy_t, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
+                 cost, length32, energy32)
+    del dz_t, length_t, energy_t
     deg_count = (nbr >= 0).sum(axis=1).astype(np.int32)
 
     start = _node_for(terrain, profile, layers, start_xy, "start_xy")

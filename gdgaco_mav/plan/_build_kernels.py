@@ -1,0 +1,76 @@
+"""Numba kernels that build the planner's graph (arrays and scalars only).
+
+Nodes are ``(row * nx + col) * L + layer``; ``dirs[d] = (dr, dc, dl)``. :func:`edge_geometry`
+fills ``nbr[i, d]`` (neighbour id, or -1 when off the grid, not traversable at either end, or —
+in the air — when a diagonal's midpoint passes below ``min_agl_m`` over the mean height of its
+2×2 cells) and the rise and surface length of every edge (eq. 3/4) in direction-major arrays
+(so that the energy model can be applied to one contiguous direction at a time);
+:func:`edge_cost` combines length and energy into the edge objective, row by row.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, check_diag, min_agl_m,
+                  nbr, dz_t, length_t):
+    n = node_z.shape[0]
+    n_dirs = dirs.shape[0]
+    for i in range(n):
+        cell = i // n_layers
+        layer = i - cell * n_layers
+        r = cell // nx
+        c = cell - r * nx
+        for d in range(n_dirs):
+            dr = dirs[d, 0]
+            dc = dirs[d, 1]
+            planar = res * math.sqrt(dr * dr + dc * dc)
+            dz_t[d, i] = 0.0
+            length_t[d, i] = planar
+            r2 = r + dr
+            c2 = c + dc
+            l2 = layer + dirs[d, 2]
+            if r2 < 0 or r2 >= ny or c2 < 0 or c2 >= nx or l2 < 0 or l2 >= n_layers:
+                nbr[i, d] = -1
+                continue
+            j = (r2 * nx + c2) * n_layers + l2
+            if not (traversable[i] and traversable[j]):
+                nbr[i, d] = -1
+                continue
+            if check_diag and dr != 0 and dc != 0:
+                h4 = 0.25 * (z_cells[r * nx + c] + z_cells[r2 * nx + c2] + z_cells[r * nx + c2]
+                             + z_cells[r2 * nx + c])
+                if 0.5 * (node_z[i] + node_z[j]) - h4 < min_agl_m - 1e-9:
+                    nbr[i, d] = -1
+                    continue
+            nbr[i, d] = j
+            h = node_z[j] - node_z[i]
+            dz_t[d, i] = h
+            length_t[d, i] = math.sqrt(planar * planar + h * h)
+
+
+@njit(cache=True)
+def edge_cost(nbr, length_t, energy_t, phi, has_phi, g1, g2, w, e_ref, cost, length32, energy32):
+    """``c = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` (+inf where there is no edge)."""
+    n, n_dirs = nbr.shape
+    for i in range(n):
+        for d in range(n_dirs):
+            j = nbr[i, d]
+            ln = length_t[d, i]
+            en = energy_t[d, i]
+            length32[i, d] = ln
+            energy32[i, d] = en
+            if j < 0:
+                cost[i, d] = np.inf
+                continue
+            e = en if en > 0.0 else 0.0
+            c = g2 * ((1.0 - w) * ln + w * e / e_ref)
+            if has_phi:
+                c += g1 * ln * phi[j]
+            lo = 1e-9 * ln
+            cost[i, d] = c if c > lo else lo
