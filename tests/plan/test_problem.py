@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gdgaco_mav.config import PlannerParams
-from gdgaco_mav.energy.models import ground_edge_energy_j
+from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.plan import build_problem
 from gdgaco_mav.plan.problem import AIR_DIRS, GROUND_DIRS
@@ -135,3 +135,42 @@ def test_with_start__shares_the_graph_and_the_cost_to_go(hills_terrain, xy_of, u
     q = p.with_start(xy_of(t, 5, 6), start_time_s=12.0)
     assert q.start == p.node_of(5, 6) and q.start_time_s == 12.0
     assert q.nbr is p.nbr and q.cost_to_go() is h
+
+
+@pytest.mark.parametrize("vehicle", ["ugv", "copter"])
+def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrain, xy_of, vehicle, request):
+    profile = request.getfixturevalue(vehicle)
+    t = hills_terrain(7, seed=4, amp_m=80.0)
+    cyl = Cylinder(x_m=100.0, y_m=110.0, radius_m=20.0, z_min_m=0.0, z_max_m=170.0)
+    p = build_problem(t, profile, xy_of(t, 0, 0), xy_of(t, 6, 6), obstacles=[cyl])
+    z, res, L = t.elevation_m.astype(float), t.resolution_m, p.n_layers
+    sep = profile.vehicle.radius_m + profile.vehicle.clearance_m
+    for r in range(7):
+        for c in range(7):
+            for layer in range(L):
+                i = p.node_of(r, c, layer)
+                for d, (dr, dc, dl) in enumerate(p.dirs.tolist()):
+                    r2, c2, l2 = r + dr, c + dc, layer + dl
+                    inside = 0 <= r2 < 7 and 0 <= c2 < 7 and 0 <= l2 < L
+                    j = p.node_of(r2, c2, l2) if inside else -1
+                    ok = inside and p.traversable[i] and p.traversable[j]
+                    if ok and profile.is_air and dr and dc:
+                        mid = 0.5 * (p.node_z_m[i] + p.node_z_m[j])
+                        ok = mid - (z[r, c] + z[r2, c2] + z[r, c2] + z[r2, c]) / 4 >= profile.air.min_agl_m
+                    assert p.nbr[i, d] == (j if ok else -1)
+                    if ok:
+                        dz = p.node_z_m[j] - p.node_z_m[i]
+                        d_ij = math.sqrt((res * math.hypot(dr, dc)) ** 2 + dz ** 2)
+                        assert p.length_m[i, d] == pytest.approx(d_ij, rel=1e-6)
+                        if profile.is_air:
+                            a = profile.air
+                            e = multirotor_edge_energy_j(res * math.hypot(dr, dc), dz, speed_m_s=8.0,
+                                                         climb_rate_m_s=a.climb_rate_m_s,
+                                                         descent_rate_m_s=a.descent_rate_m_s,
+                                                         mass_kg=profile.vehicle.mass_kg,
+                                                         params=profile.multirotor_energy)
+                            assert p.energy_j[i, d] == pytest.approx(e, rel=1e-5)
+                        phi = min(1.0, sep / p.clearance_m[j])
+                        e_term = max(float(p.energy_j[i, d]), 0.0) / p.e_ref_j_m
+                        want = 0.5 * (0.5 * d_ij + 0.5 * e_term) + 0.5 * d_ij * phi
+                        assert p.cost[i, d] == pytest.approx(want, rel=1e-5)
