@@ -17,7 +17,12 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	@mkdir -p out
 	$(BIN)/gdgaco-mav terrain gdgaco_mav/data/taunus_srtm3_N50E008_crop.tif --plot out/terrain.png
-	@echo "terrain picture written to out/terrain.png"
+	$(BIN)/gdgaco-mav plan --dem gdgaco_mav/data/taunus_srtm3_N50E008_crop.tif --start 50.20,8.47 --goal 50.15,8.60 \
+	  --vehicle copter --out out/demo.plan --report out/demo.json --plot out/demo.png
+	@echo "terrain picture:            out/terrain.png"
+	@echo "mission (QGroundControl):   out/demo.plan   (open in QGC: Plan > Open)"
+	@echo "report:                     out/demo.json"
+	@echo "picture (map + profile):    out/demo.png"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -28,8 +33,18 @@ test-fast: $(STAMP)
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 
+# Example missions from real tiles (../shared/data): see missions/README.md
+SHARED_DATA ?= ../shared/data
 missions: $(STAMP)
-	$(BIN)/python -m gdgaco_mav.commands.missions
+	@mkdir -p missions
+	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/srtm3/N50E009.hgt --start 50.30,9.20 --goal 50.36,9.32 \
+	  --vehicle ugv --out missions/ugv_spessart.waypoints --report missions/ugv_spessart.json --plot missions/ugv_spessart.png
+	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/srtm3/N44W072.hgt --start 44.22,-71.40 --goal 44.30,-71.25 \
+	  --vehicle copter --out missions/copter_white_mountains.plan --report missions/copter_white_mountains.json \
+	  --plot missions/copter_white_mountains.png
+	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/urban/tud-dsm-5m.tif --start 51.991717,4.367881 --goal 52.005017,4.390014 \
+	  --vehicle ugv --margin 5000 --out missions/urban_delft_ugv.waypoints --report missions/urban_delft_ugv.json \
+	  --plot missions/urban_delft_ugv.png
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

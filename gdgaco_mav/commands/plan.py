@@ -133,6 +133,7 @@ def _write_json_atomic(path: Path, doc: dict) -> None:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             json.dump(doc, fh, indent=2, allow_nan=False)
             fh.write("\n")
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except OSError as exc:
         if os.path.exists(tmp):
@@ -251,6 +252,7 @@ def run(args: argparse.Namespace) -> int:
                      profile=profile, obstacles=obstacles, start_xy=start_xy, goal_xy=goal_xy,
                      title=f"{profile.name} · {args.planner} seed {args.seed} · {route.n_waypoints} waypoints · "
                            f"{route.length_m / 1000:.2f} km · {route.energy_j / 1000:.1f} kJ")
+        os.chmod(plot_path, 0o644)
     if not args.quiet:
         extra = "".join(f", {k} {v}" for k, v in (("report", report_path), ("plot", plot_path)) if v is not None)
         print(f"wrote {out}: {len(mission.items)} items, {route.n_waypoints} waypoints, "
@@ -355,7 +357,7 @@ def plot_plan(out, *, terrain, problem, result, route, profile, obstacles, start
             break
     ax.add_artist(AnchoredSizeBar(ax.transData, bar, f"{bar / 1000:g} km" if bar >= 1000 else f"{bar:g} m",
                                   "lower left", pad=0.5, color="black", frameon=True, size_vertical=width / 300))
-    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.85)
+    ax.legend(handles=handles, loc="best", fontsize=7, framealpha=0.85)
     fig.colorbar(im, ax=ax, label="elevation (m AMSL)", shrink=0.8)
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")

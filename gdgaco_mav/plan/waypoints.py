@@ -4,7 +4,8 @@
 
 1. **merges straight runs**: keeps only the vertices where the direction changes;
 2. **shortcuts by line of sight**: from each kept waypoint, jumps to the farthest later vertex
-   whose straight segment is still valid (greedy, extending while the segment stays valid):
+   whose straight segment is still valid and costs no more energy than the stretch of the
+   planned path it replaces (greedy, extending while both hold):
 
    * UGV: every cell the segment crosses is inside the slope band (§3.3.1 mask) and the slope
      *along* the segment, between samples, is at most ``max_slope_deg``;
@@ -139,6 +140,24 @@ class _Checker:
                     clearance_m=clearance, agl_min_m=float(np.min(agl)), agl_max_m=float(np.max(agl)),
                     slope_max_deg=slope, cells_ok=cells_ok)
 
+    def energy_j(self, seg: _Seg) -> tuple[float, float]:
+        """(length, energy) of a sampled segment: UGV surface length and eq. 5-9 over the
+        samples; copter 3-D length and the multirotor model."""
+        veh = self.profile.vehicle
+        if self.air:
+            a = self.profile.air
+            dz = float(seg.z[-1] - seg.z[0])
+            e = multirotor_edge_energy_j(seg.horizontal_m, dz, speed_m_s=veh.cruise_speed_m_s,
+                                         climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s,
+                                         mass_kg=veh.mass_kg, params=self.profile.multirotor_energy)
+            return math.hypot(seg.horizontal_m, dz), float(e)
+        ds = seg.horizontal_m / (seg.x.size - 1)
+        dh = np.diff(seg.ground)
+        pieces = np.hypot(ds, dh)
+        e = ground_edge_energy_j(pieces, np.arctan2(dh, ds), speed_m_s=veh.cruise_speed_m_s, mass_kg=veh.mass_kg,
+                                 params=self.profile.ground_energy)
+        return float(np.sum(pieces)), float(np.sum(e))
+
     def valid(self, seg: _Seg) -> bool:
         if seg.clearance_m < self.sep_m:
             return False
@@ -202,6 +221,13 @@ def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehiclePr
         ground = np.concatenate([ground, ground])
     turns = _turn_points(pts[:, :2])
 
+    # energy of the planner's polyline between consecutive turn points (cumulative), so that a
+    # shortcut is taken only when it costs no more energy than the stretch it replaces
+    e_cum = np.zeros(len(turns))
+    if shortcut:
+        for n in range(1, len(turns)):
+            e_cum[n] = e_cum[n - 1] + chk.energy_j(chk.segment(pts[turns[n - 1]], pts[turns[n]], 0.0))[1]
+
     # greedy line-of-sight shortcuts over the turn points
     keep = [int(turns[0])]
     t_s = 0.0
@@ -212,7 +238,7 @@ def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehiclePr
             j = k + 2
             while j < len(turns):
                 seg = chk.segment(pts[turns[k]], pts[turns[j]], t_s)
-                if not chk.valid(seg):
+                if not chk.valid(seg) or chk.energy_j(seg)[1] > (e_cum[j] - e_cum[k]) * (1 + 1e-9):
                     break
                 best = j
                 j += 1
@@ -284,21 +310,9 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, p
         agl_min, agl_max = min(agl_min, seg.agl_min_m), max(agl_max, seg.agl_max_m)
         slope_max = max(slope_max, seg.slope_max_deg)
         valid &= chk.valid(seg)
-        if profile.is_air:
-            a_ = profile.air
-            dz = float(xyz[b, 2] - xyz[a, 2])
-            length += math.hypot(seg.horizontal_m, dz)
-            energy += float(multirotor_edge_energy_j(seg.horizontal_m, dz, speed_m_s=veh.cruise_speed_m_s,
-                                                     climb_rate_m_s=a_.climb_rate_m_s,
-                                                     descent_rate_m_s=a_.descent_rate_m_s, mass_kg=veh.mass_kg,
-                                                     params=profile.multirotor_energy))
-        else:
-            ds = seg.horizontal_m / (seg.x.size - 1)
-            dh = np.diff(seg.ground)
-            pieces = np.hypot(ds, dh)
-            length += float(np.sum(pieces))
-            energy += float(np.sum(ground_edge_energy_j(pieces, np.arctan2(dh, ds), speed_m_s=veh.cruise_speed_m_s,
-                                                        mass_kg=veh.mass_kg, params=profile.ground_energy)))
+        seg_len, seg_e = chk.energy_j(seg)
+        length += seg_len
+        energy += seg_e
     if profile.is_air:
         a_ = profile.air
         kw = dict(speed_m_s=veh.cruise_speed_m_s, climb_rate_m_s=a_.climb_rate_m_s,

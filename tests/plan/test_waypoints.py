@@ -176,3 +176,25 @@ def test_heading_changes_and_bad_input():
         path_to_waypoints(np.zeros((3, 4)), terrain=None, profile=None)
     with pytest.raises(ValueError, match="finite"):
         path_to_waypoints(np.array([[0.0, np.nan]]), terrain=None, profile=None)
+
+
+def _trench(terrain_of, depth_m):
+    yy, xx = np.mgrid[0:30, 0:30].astype(float)
+    z = 100.0 - depth_m * np.exp(-((xx - 15.0) ** 2) / (2 * 2.0**2)) * (yy <= 9)  # a trench, rows 0..9
+    return terrain_of(z)
+
+
+def _detour():
+    # (5, 3) → down-right to (12, 10) → along row 12 → up-right to (5, 27): around the trench's end
+    return [(5 + k, 3 + k) for k in range(8)] + [(12, c) for c in range(11, 21)] + [(12 - k, 20 + k) for k in range(1, 8)]
+
+
+def test_shortcut_that_costs_more_energy_is_refused(terrain_of, ugv):
+    t = _trench(terrain_of, 14.0)  # climbing out of it costs more than the detour around it
+    path = _cells_path(t, _detour())
+    route = path_to_waypoints(path, terrain=t, profile=ugv)
+    planned = path_to_waypoints(path, terrain=t, profile=ugv, shortcut=False)
+    assert route.energy_j <= planned.energy_j * (1 + 1e-9)
+    assert route.ground_m.min() > 99.0 and route.n_waypoints >= 3  # it does not cross the trench
+    shallow = _trench(terrain_of, 1.0)  # a dip of 1 m: the straight line is cheaper and taken
+    assert path_to_waypoints(_cells_path(shallow, _detour()), terrain=shallow, profile=ugv).n_waypoints == 2
