@@ -84,6 +84,58 @@ def _run_case(name: str, paths: list[Path]) -> dict:
     return res
 
 
+def bench_octree(shared: Path) -> None:
+    """Memory of the occupancy representations for one 1000×1000×32 volume at 30 m.
+
+    (a) obstacle volumes in the air (300 towers, 30 no-fly spheres, 20 restricted boxes, random
+    but seeded) in the linear octree; (b) the 2.5-D terrain of N50E008 (30 km square at 30 m,
+    every voxel whose centre is below the ground occupied) in the same octree, against the dense
+    bool, bit-packed and int16-heightmap forms of the same volume.
+    """
+    from gdgaco_mav.geo import load_terrain
+    from gdgaco_mav.geo.octree import Octree
+
+    res, n, nz = 30.0, 1000, 32
+    dense_b, packed_b, height_b = n * n * nz, n * n * nz // 8, n * n * 2
+    rng = np.random.default_rng(7)
+    t = Octree.covering((0, 0, 0), (n * res, n * res, nz * res), res)
+    t0 = time.perf_counter()
+    for _ in range(300):
+        t.insert_cylinder(rng.uniform(0, n * res), rng.uniform(0, n * res), rng.uniform(15, 60), 0.0,
+                          rng.uniform(100, 300))
+    for _ in range(30):
+        t.insert_sphere((rng.uniform(0, n * res), rng.uniform(0, n * res), rng.uniform(0, 600)),
+                        rng.uniform(200, 1000))
+    for _ in range(20):
+        x, y = rng.uniform(0, n * res, 2)
+        w, h = rng.uniform(500, 2000, 2)
+        t.insert_box((x, y, 0), (x + w, y + h, rng.uniform(150, 500)))
+    t_ins = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    win = t.dense_window((0.0, n * res, 0.0), (nz, n, n), res)
+    t_win = time.perf_counter() - t0
+    print(f"octree, air obstacles (350 shapes), {n}x{n}x{nz} voxels @ {res:g} m: insert {t_ins:.2f} s, "
+          f"{t.n_cubes} cubes {t.cubes_per_level()[:6]}, nbytes {t.nbytes / 1e6:.2f} MB; "
+          f"dense_window of the whole volume {t_win:.2f} s ({win.mean():.1%} occupied)")
+    print(f"  dense bool {dense_b / 1e6:.1f} MB, bit-packed {packed_b / 1e6:.1f} MB, "
+          f"int16 heightmap {height_b / 1e6:.1f} MB")
+    terr = load_terrain(shared / "N50E008.hgt", start_goal=((50.3, 8.4), (50.3, 8.4)),
+                        margin_m=n * res / 2, resolution_m=res)
+    h = terr.elevation_m[:n, :n] - terr.elevation_m.min() + res  # ground above the volume's floor
+    kmax = np.clip(np.floor(h / res + 0.5).astype(np.int64), 0, nz)  # voxels with centre below ground
+    rows, cols = np.nonzero(kmax > 0)
+    reps = kmax[rows, cols]
+    iz = np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+    ix, iy = np.repeat(cols, reps), np.repeat(n - 1 - rows, reps)
+    g = Octree.covering((0, 0, 0), (n * res, n * res, nz * res), res)
+    t0 = time.perf_counter()
+    g.insert_leaves(ix, iy, iz)
+    print(f"octree, 2.5-D terrain N50E008 ({terr.shape[0]}x{terr.shape[1]} @ {res:g} m, relief "
+          f"{float(np.ptp(terr.elevation_m)):.0f} m, {reps.sum() / dense_b:.1%} of the volume solid): "
+          f"{g.n_cubes} cubes, nbytes {g.nbytes / 1e6:.2f} MB (build {time.perf_counter() - t0:.1f} s)"
+          f" vs int16 heightmap {height_b / 1e6:.1f} MB")
+
+
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         _child(sys.argv[2:])
@@ -101,6 +153,7 @@ def main() -> int:
         p = synth_srtm1(SHARED / "N50E008.hgt", Path(tmp))
         print(f"(synthesised SRTM1 {p.name}, {p.stat().st_size} bytes, in {time.perf_counter() - t0:.1f} s)")
         _run_case("SRTM1 N50E008 (3601^2, synth)", [p])
+    bench_octree(SHARED)
     return 0
 
 

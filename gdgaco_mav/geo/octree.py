@@ -77,6 +77,33 @@ def morton_decode(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _compact3(k), _compact3(k >> np.uint64(1)), _compact3(k >> np.uint64(2))
 
 
+def _sorted_unique(a: np.ndarray) -> np.ndarray:
+    """Sorted unique values (sort-based: numpy 2.4's hash-based ``np.unique`` is ~10× slower on
+    millions of uint64 keys)."""
+    if a.size == 0:
+        return a
+    a = np.sort(a)
+    keep = np.empty(a.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(a[1:], a[:-1], out=keep[1:])
+    return a[keep]
+
+
+def _union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if a.size == 0:
+        return _sorted_unique(b)
+    return _sorted_unique(np.concatenate([a, b]))
+
+
+def _full_parents(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(parents of which all 8 children are in the sorted unique ``keys``, mask of those children)."""
+    par = keys >> np.uint64(3)
+    starts = np.flatnonzero(np.concatenate([[True], par[1:] != par[:-1]]))
+    counts = np.diff(np.append(starts, par.size))
+    full = counts == 8
+    return par[starts[full]], np.repeat(full, counts)
+
+
 def _isin_sorted(values: np.ndarray, sorted_keys: np.ndarray) -> np.ndarray:
     if sorted_keys.size == 0 or values.size == 0:
         return np.zeros(values.shape, dtype=bool)
@@ -229,7 +256,7 @@ class Octree:
                 k = np.concatenate(parts)
                 if k.size:
                     added += k.size
-                    self._levels[level] = np.union1d(self._levels[level], k)
+                    self._levels[level] = _union(self._levels[level], k)
         if added:
             self._normalise()
         return added
@@ -250,6 +277,18 @@ class Octree:
         return self.insert_sdf(cylinder_sdf(x_m, y_m, radius_m, z_min_m, z_max_m),
                                bbox_min_xyz_m=(x_m - radius_m, y_m - radius_m, z_min_m),
                                bbox_max_xyz_m=(x_m + radius_m, y_m + radius_m, z_max_m), inflate_m=inflate_m)
+
+    def insert_leaves(self, ix: np.ndarray, iy: np.ndarray, iz: np.ndarray) -> int:
+        """Mark leaves by integer coordinates (0 ≤ i < 2**depth; others are ignored)."""
+        ix, iy, iz = (np.asarray(v, dtype=np.int64).ravel() for v in (ix, iy, iz))
+        n = 1 << self.depth
+        ok = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n) & (iz >= 0) & (iz < n)
+        if not ok.any():
+            return 0
+        keys = _sorted_unique(morton_encode(ix[ok], iy[ok], iz[ok]))
+        self._levels[0] = _union(self._levels[0], keys)
+        self._normalise()
+        return int(keys.size)
 
     def clear(self) -> None:
         self._levels = [np.zeros(0, dtype=np.uint64) for _ in range(self.depth + 1)]
@@ -272,11 +311,10 @@ class Octree:
             keys = lv[level]
             if keys.size < 8:
                 continue
-            parents, counts = np.unique(keys >> np.uint64(3), return_counts=True)
-            full = parents[counts == 8]
+            full, children = _full_parents(keys)
             if full.size:
-                lv[level] = keys[~_isin_sorted(keys >> np.uint64(3), full)]
-                lv[level + 1] = np.union1d(lv[level + 1], full)
+                lv[level] = keys[~children]
+                lv[level + 1] = _union(lv[level + 1], full)
 
     # --- queries --------------------------------------------------------------------------------
     def occupied(self, x_m: np.ndarray | float, y_m: np.ndarray | float, z_m: np.ndarray | float) -> np.ndarray:
@@ -317,14 +355,39 @@ class Octree:
         if not (math.isfinite(resolution_m) and resolution_m > 0):
             raise ValueError(f"resolution_m must be > 0, got {resolution_m!r}")
         x0, y1, z0 = (float(v) for v in origin_xyz_m)
-        xs = x0 + (np.arange(nx) + 0.5) * resolution_m
-        ys = y1 - (np.arange(ny) + 0.5) * resolution_m
-        zs = z0 + (np.arange(nz) + 0.5) * resolution_m
         out = np.zeros((nz, ny, nx), dtype=bool)
-        if self.n_cubes == 0:
-            return out
-        # cull rows/cols/layers outside the root cheaply, then query per layer
-        yy, xx = np.meshgrid(ys, xs, indexing="ij")
-        for k, z in enumerate(zs):
-            out[k] = self.occupied(xx, yy, z)
+        ox, oy, oz = self.origin_xyz_m
+        res = float(resolution_m)
+        for level, keys in enumerate(self._levels):
+            if keys.size == 0:
+                continue
+            s = self._cube_size(level)
+            ix, iy, iz = morton_decode(keys)
+            cx0, cy0, cz0 = ox + ix * s, oy + iy * s, oz + iz * s
+            # window voxels whose centre lies in [c0, c0 + s) on each axis (half-open, as a point query)
+            c_lo = np.ceil((cx0 - x0) / res - 0.5).astype(np.int64)
+            c_hi = np.ceil((cx0 + s - x0) / res - 0.5).astype(np.int64)
+            r_lo = np.floor((y1 - (cy0 + s)) / res - 0.5).astype(np.int64) + 1
+            r_hi = np.floor((y1 - cy0) / res - 0.5).astype(np.int64) + 1
+            k_lo = np.ceil((cz0 - z0) / res - 0.5).astype(np.int64)
+            k_hi = np.ceil((cz0 + s - z0) / res - 0.5).astype(np.int64)
+            c_lo, c_hi = np.clip(c_lo, 0, nx), np.clip(c_hi, 0, nx)
+            r_lo, r_hi = np.clip(r_lo, 0, ny), np.clip(r_hi, 0, ny)
+            k_lo, k_hi = np.clip(k_lo, 0, nz), np.clip(k_hi, 0, nz)
+            hit = (c_lo < c_hi) & (r_lo < r_hi) & (k_lo < k_hi)
+            if not hit.any():
+                continue
+            c_lo, c_hi, r_lo, r_hi, k_lo, k_hi = (v[hit] for v in (c_lo, c_hi, r_lo, r_hi, k_lo, k_hi))
+            mc, mr, mk = int((c_hi - c_lo).max()), int((r_hi - r_lo).max()), int((k_hi - k_lo).max())
+            if c_lo.size * mc * mr * mk <= 4_000_000:
+                # all cubes of this level at once: every (dk, dr, dc) offset, masked to each cube's range
+                dk, dr, dc = np.meshgrid(np.arange(mk), np.arange(mr), np.arange(mc), indexing="ij")
+                kk = k_lo[:, None] + dk.ravel()[None, :]
+                rr = r_lo[:, None] + dr.ravel()[None, :]
+                cc = c_lo[:, None] + dc.ravel()[None, :]
+                ok = (kk < k_hi[:, None]) & (rr < r_hi[:, None]) & (cc < c_hi[:, None])
+                out[kk[ok], rr[ok], cc[ok]] = True
+            else:  # few, large cubes: one slice each
+                for i in range(c_lo.size):
+                    out[k_lo[i]:k_hi[i], r_lo[i]:r_hi[i], c_lo[i]:c_hi[i]] = True
         return out

@@ -147,3 +147,14 @@ def test_covering__root_spans_the_box():
         Octree(origin_xyz_m=(0, 0, 0), resolution_m=1.0, depth=22)
     with pytest.raises(ValueError):
         Octree(origin_xyz_m=(0, 0, float("nan")), resolution_m=1.0, depth=3)
+
+
+def test_insert_leaves__marks_exactly_those_and_prunes():
+    tree = Octree(origin_xyz_m=(0, 0, 0), resolution_m=1.0, depth=3)
+    i = np.arange(2)
+    x, y, z = np.meshgrid(i, i, i, indexing="ij")
+    assert tree.insert_leaves(x, y, z) == 8
+    tree.insert_leaves(np.array([7, 99]), np.array([7, 0]), np.array([7, 0]))  # 99 is outside: ignored
+    assert tree.cubes_per_level() == [1, 1, 0, 0]
+    assert tree.occupied(np.array([0.5, 1.5, 2.5, 7.5]), np.array([0.5, 1.5, 0.5, 7.5]),
+                         np.array([0.5, 1.5, 0.5, 7.5])).tolist() == [True, True, False, True]
