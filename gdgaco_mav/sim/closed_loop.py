@@ -194,22 +194,32 @@ class _Loop:
             self.trace.routes.append(self.route_p.copy())
         return res
 
-    def _conflicts(self, route_p: np.ndarray, route_t: np.ndarray, t: float, pos: np.ndarray,
-                   sensed: list[MovingObstacle]) -> int:
+    def _margin_m(self, route_p: np.ndarray, route_t: np.ndarray, t: float, pos: np.ndarray,
+                  sensed: list[MovingObstacle]) -> float:
+        """Least predicted (miss − safety radius) of the route over the sensed obstacles (< 0: conflict)."""
         vel = _route_velocity(route_p, route_t, t)
-        n = 0
+        params = dataclasses.replace(self.sc.threat, cid_threshold=math.inf, sensing_range_m=math.inf)
+        margin = math.inf
         for o in sensed:
-            a = assess(o, t, pos, vel, route_p, route_t, params=dataclasses.replace(self.sc.threat, cid_threshold=math.inf),
+            a = assess(o, t, pos, vel, route_p, route_t, params=params,
                        vehicle_radius_m=self.vehicle_radius_m, clearance_m=self.clearance_m)
-            n += a.route_conflict
-        return n
+            margin = min(margin, a.miss_m - a.safety_radius_m)
+        return margin
 
     def replan(self, t: float, pos: np.ndarray, sensed: list[MovingObstacle]) -> bool:
-        """Try to replace the route; True when a new route was adopted."""
+        """Try to replace the route; True when a new route was adopted.
+
+        A candidate is adopted when it keeps every sensed obstacle's safety radius (margin >= 0).
+        When none does, the best candidate is adopted only if it is predicted to be safer than the
+        current route and still clear of contact (miss above the sum of the radii).
+        """
         assert self.problem is not None
         res_m = self.world.terrain.resolution_m
         spent = 0.0
         adopted = False
+        best: tuple[float, PlanResult, np.ndarray, np.ndarray] | None = None
+        rest_p, rest_t = route_from(self.route_p, self.route_t, t)
+        current = self._margin_m(rest_p, rest_t, t, pos, sensed)
         # starts to try: here, then the next waypoint of the current route
         starts: list[tuple[np.ndarray, float, np.ndarray, np.ndarray]] = [(pos, t, pos[None, :], np.array([t]))]
         j = int(np.searchsorted(self.route_t, t, side="right"))
@@ -217,9 +227,9 @@ class _Loop:
             head_p = np.vstack([pos, self.route_p[j]])
             head_t = np.array([t, self.route_t[j]])
             starts.append((self.route_p[j], float(self.route_t[j]), head_p, head_t))
+        v_max = max((o.speed_m_s for o in sensed), default=0.0)
         for frac in (0.0, 0.5, 1.0):
             for sp, st, head_p, head_t in starts:
-                v_max = max((o.speed_m_s for o in sensed), default=0.0)
                 margin = frac * 0.5 * res_m * math.sqrt(2.0) * (1.0 + v_max / self.speed_m_s)
                 try:
                     pb = self.problem.with_start((float(sp[0]), float(sp[1])), start_time_s=st,
@@ -237,19 +247,31 @@ class _Loop:
                 rt = np.asarray(r.times_s, dtype=float)
                 # join: from where the head ends to the new route's first node at cruise speed
                 lead = float(np.linalg.norm(rp[0] - head_p[-1])) / self.speed_m_s
-                new_p = np.vstack([head_p, rp]) if lead > 0 else np.vstack([head_p[:-1], rp])
-                new_t = np.concatenate([head_t, rt - rt[0] + head_t[-1] + lead]) if lead > 0 else \
-                    np.concatenate([head_t[:-1], rt - rt[0] + head_t[-1]])
+                if lead > 0:
+                    new_p = np.vstack([head_p, rp])
+                    new_t = np.concatenate([head_t, rt - rt[0] + head_t[-1] + lead])
+                else:
+                    new_p = np.vstack([head_p[:-1], rp])
+                    new_t = np.concatenate([head_t[:-1], rt - rt[0] + head_t[-1]])
                 keep = np.concatenate([[True], np.diff(new_t) > 1e-9])
                 new_p, new_t = new_p[keep], new_t[keep]
-                if self._conflicts(new_p, new_t, t, pos, sensed):
-                    continue
-                self.result = r
-                self.route_p, self.route_t = new_p, new_t
-                adopted = True
-                break
+                m = self._margin_m(new_p, new_t, t, pos, sensed)
+                if m >= 0.0:
+                    best = (m, r, new_p, new_t)
+                    adopted = True
+                    break
+                if best is None or m > best[0]:
+                    best = (m, r, new_p, new_t)
             if adopted:
                 break
+        # margin = miss − (radii + clearance): contact below −clearance. A safer (if not safe)
+        # route is adopted only when it is predicted to stay out of contact.
+        if not adopted and best is not None and best[0] > current and best[0] > -self.clearance_m:
+            adopted = True
+        if adopted and best is not None:
+            _, r, new_p, new_t = best
+            self.result = r
+            self.route_p, self.route_t = new_p, new_t
         self.replan_times.append(spent)
         self.last_replan_s = t
         if adopted:
