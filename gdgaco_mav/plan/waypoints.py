@@ -64,7 +64,7 @@ class WaypointRoute:
     max_agl_m: float  #: greatest height above terrain along the segments (UGV: 0)
     max_slope_deg: float  #: steepest slope along the segments (between samples)
     turns: int  #: interior waypoints where the heading changes
-    valid: bool  #: every segment met every check
+    valid: bool  #: every segment clears obstacles, (UGV) the slope band, (copter) min_agl_m
 
     @property
     def n_waypoints(self) -> int:
@@ -158,12 +158,15 @@ class _Checker:
                                  params=self.profile.ground_energy)
         return float(np.sum(pieces)), float(np.sum(e))
 
-    def valid(self, seg: _Seg) -> bool:
+    def valid(self, seg: _Seg, *, ceiling: bool = True) -> bool:
+        """Safety checks of a segment; ``ceiling``: also the copter's ``max_agl_m`` (used to
+        limit shortcuts; the planner's own edges may exceed it over a dip between nodes)."""
         if seg.clearance_m < self.sep_m:
             return False
         if self.air:
             a = self.profile.air
-            return seg.agl_min_m >= a.min_agl_m - 1e-6 and seg.agl_max_m <= a.max_agl_m + 1e-6
+            high_ok = seg.agl_max_m <= a.max_agl_m + 1e-6 or not ceiling
+            return seg.agl_min_m >= a.min_agl_m - 1e-6 and high_ok
         return seg.cells_ok and seg.slope_max_deg <= self.profile.vehicle.max_slope_deg + 1e-9
 
 
@@ -221,30 +224,35 @@ def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehiclePr
         ground = np.concatenate([ground, ground])
     turns = _turn_points(pts[:, :2])
 
-    # energy of the planner's polyline between consecutive turn points (cumulative), so that a
-    # shortcut is taken only when it costs no more energy than the stretch it replaces
-    e_cum = np.zeros(len(turns))
+    # cumulative energy along the planner's own polyline (vertex by vertex), so that a shortcut
+    # is taken only when it costs no more energy than the stretch of path it replaces
+    e_cum = np.zeros(pts.shape[0])
     if shortcut:
-        for n in range(1, len(turns)):
-            e_cum[n] = e_cum[n - 1] + chk.energy_j(chk.segment(pts[turns[n - 1]], pts[turns[n]], 0.0))[1]
+        for n in range(1, pts.shape[0]):
+            e_cum[n] = e_cum[n - 1] + chk.energy_j(chk.segment(pts[n - 1], pts[n], 0.0))[1]
 
-    # greedy line-of-sight shortcuts over the turn points
-    keep = [int(turns[0])]
+    # greedy line-of-sight shortcuts over the turn points; a merged straight run that is not
+    # itself valid (a copter's straight line cutting a hill the path followed) is split back
+    # into the planner's vertices
+    cand = [int(i) for i in turns]
+    keep = [cand[0]]
     t_s = 0.0
     k = 0
-    while k < len(turns) - 1:
+    while k < len(cand) - 1:
+        if cand[k + 1] - cand[k] > 1 and not chk.valid(chk.segment(pts[cand[k]], pts[cand[k + 1]], t_s)):
+            cand[k + 1:k + 1] = list(range(cand[k] + 1, cand[k + 1]))
         best = k + 1
         if shortcut:
             j = k + 2
-            while j < len(turns):
-                seg = chk.segment(pts[turns[k]], pts[turns[j]], t_s)
-                if not chk.valid(seg) or chk.energy_j(seg)[1] > (e_cum[j] - e_cum[k]) * (1 + 1e-9):
+            while j < len(cand):
+                seg = chk.segment(pts[cand[k]], pts[cand[j]], t_s)
+                if not chk.valid(seg) or chk.energy_j(seg)[1] > (e_cum[cand[j]] - e_cum[cand[k]]) * (1 + 1e-9):
                     break
                 best = j
                 j += 1
-        seg = chk.segment(pts[turns[k]], pts[turns[best]], t_s)
+        seg = chk.segment(pts[cand[k]], pts[cand[best]], t_s)
         t_s += seg.duration_s
-        keep.append(int(turns[best]))
+        keep.append(cand[best])
         k = best
 
     idx = _finalise(keep, pts, ground, chk, profile)
@@ -282,7 +290,8 @@ def _finalise(keep: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checke
         for n, (a, b) in enumerate(zip(idx[:-1], idx[1:])):
             seg = chk.segment(np.array([pts[a, 0], pts[a, 1], z[a]]), np.array([pts[b, 0], pts[b, 1], z[b]]), t_s)
             t_s += seg.duration_s
-            if b - a > 1 and seg.clearance_m < chk.sep_m:  # a shortcut that no longer clears obstacles
+            too_high = chk.air and seg.agl_max_m > profile.air.max_agl_m + 1e-6
+            if b - a > 1 and (seg.clearance_m < chk.sep_m or too_high):  # a shortcut spoilt by the raise
                 bad = n
                 break
         if bad is None:
@@ -309,7 +318,7 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, p
         clearance = min(clearance, seg.clearance_m)
         agl_min, agl_max = min(agl_min, seg.agl_min_m), max(agl_max, seg.agl_max_m)
         slope_max = max(slope_max, seg.slope_max_deg)
-        valid &= chk.valid(seg)
+        valid &= chk.valid(seg, ceiling=False)
         seg_len, seg_e = chk.energy_j(seg)
         length += seg_len
         energy += seg_e
