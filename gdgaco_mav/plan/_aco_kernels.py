@@ -282,13 +282,13 @@ def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, dec
 
 
 @njit(cache=True)
-def materialise(tau, last, it, decay, tau_min):
-    """Return the pheromone of every edge as of the end of iteration ``it`` (a new array)."""
+def materialise(tau, last, it, decay, tau_min, out):
+    """Write the pheromone of every edge as of the end of iteration ``it`` into ``out`` (may be
+    ``tau`` itself)."""
     n, deg = tau.shape
-    out = np.empty_like(tau)
     for i in range(n):
         f = decay[it - last[i]]
         for d in range(deg):
             v = tau[i, d] * f
             out[i, d] = v if v > tau_min else tau_min
-    return out
+        last[i] = it

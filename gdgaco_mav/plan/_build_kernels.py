@@ -55,16 +55,15 @@ def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, che
 
 
 @njit(cache=True)
-def edge_cost(nbr, length_t, energy_t, phi, has_phi, g1, g2, w, e_ref, cost, length32, energy32):
+def edge_cost(nbr, length_t, energy32, phi, has_phi, g1, g2, w, e_ref, cost, length32):
     """``c = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` (+inf where there is no edge)."""
     n, n_dirs = nbr.shape
     for i in range(n):
         for d in range(n_dirs):
             j = nbr[i, d]
             ln = length_t[d, i]
-            en = energy_t[d, i]
+            en = energy32[i, d]
             length32[i, d] = ln
-            energy32[i, d] = en
             if j < 0:
                 cost[i, d] = np.inf
                 continue

@@ -128,7 +128,8 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
         if elapsed >= time_budget_s:
             stop = "time"
             break
-    pheromone = ak.materialise(tau, last, it, decay, tau_min)
+    ak.materialise(tau, last, it, decay, tau_min, tau)  # in place: tau is not used after this
+    pheromone = tau
     elapsed = time.perf_counter() - t_start
     log.debug("gdgaco: %d iterations, stop=%s, best=%.3f, bound=%.3f", it, stop, best_cost, lower_bound)
     if not math.isfinite(best_cost):

@@ -48,8 +48,10 @@ GROUND_DIRS = np.array([(-1, -1, 0), (-1, 0, 0), (-1, 1, 0), (0, -1, 0),
 #: air neighbour offsets: all 26 non-zero (drow, dcol, dlayer) in {-1, 0, 1}³
 AIR_DIRS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
                      if (a, b, c) != (0, 0, 0)], dtype=np.int64)
-#: largest graph (nodes × degree) build_problem accepts (about 20 bytes per edge slot)
+#: largest graph (nodes × degree) build_problem accepts (about 17 bytes per edge slot)
 MAX_EDGE_SLOTS = 16_000_000
+#: nodes per chunk when applying the (numpy) energy model
+_ENERGY_CHUNK = 1 << 17
 
 
 def _opposites(dirs: np.ndarray) -> np.ndarray:
@@ -77,7 +79,7 @@ class Problem:
     goal_xy: tuple[float, float]
     start_time_s: float
     nbr: np.ndarray = field(repr=False)  #: (n, D) int32 neighbour node id or -1
-    cost: np.ndarray = field(repr=False)  #: (n, D) float64 edge objective, +inf where no edge
+    cost: np.ndarray = field(repr=False)  #: (n, D) float32 edge objective, +inf where no edge
     length_m: np.ndarray = field(repr=False)  #: (n, D) float32 surface/flight length (eq. 3)
     energy_j: np.ndarray = field(repr=False)  #: (n, D) float32 edge energy (eq. 9)
     opp: np.ndarray = field(repr=False)  #: (D,) index of the opposite direction
@@ -254,7 +256,7 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     n_dirs = len(dirs)
     speed = float(veh.cruise_speed_m_s)
     nbr = np.empty((n, n_dirs), dtype=np.int32)
-    cost = np.empty((n, n_dirs), dtype=np.float64)
+    cost = np.empty((n, n_dirs), dtype=np.float32)
     length32 = np.empty((n, n_dirs), dtype=np.float32)
     energy32 = np.empty((n, n_dirs), dtype=np.float32)
     phi = (np.where(np.isfinite(clearance), np.minimum(1.0, sep / np.maximum(clearance, 1e-9)), 0.0)
@@ -274,16 +276,19 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     length_t = np.empty((n_dirs, n), dtype=np.float32)
     bk.edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, np.ascontiguousarray(dirs), res,
                      profile.is_air, min_agl, nbr, dz_t, length_t)
-    energy_t = np.empty((n_dirs, n), dtype=np.float32)
+    # the energy model is numpy: apply it to one direction and one chunk of nodes at a time so that
+    # its temporaries stay small, writing straight into energy32
     for d in range(n_dirs):
         planar = res * math.hypot(int(dirs[d, 0]), int(dirs[d, 1]))
-        if profile.is_air:
-            energy_t[d] = multirotor_edge_energy_j(planar, dz_t[d], **mr)
-        else:
-            energy_t[d] = ground_edge_energy_j(length_t[d], np.arctan2(dz_t[d], planar), **gp)
-    bk.edge_cost(nbr, length_t, energy_t, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
-                 cost, length32, energy32)
-    del dz_t, length_t, energy_t
+        for a in range(0, n, _ENERGY_CHUNK):
+            b = min(n, a + _ENERGY_CHUNK)
+            if profile.is_air:
+                energy32[a:b, d] = multirotor_edge_energy_j(planar, dz_t[d, a:b], **mr)
+            else:
+                energy32[a:b, d] = ground_edge_energy_j(length_t[d, a:b], np.arctan2(dz_t[d, a:b], planar), **gp)
+    bk.edge_cost(nbr, length_t, energy32, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
+                 cost, length32)
+    del dz_t, length_t
     deg_count = (nbr >= 0).sum(axis=1).astype(np.int32)
 
     start = _node_for(terrain, profile, layers, start_xy, "start_xy")

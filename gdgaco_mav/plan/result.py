@@ -64,7 +64,7 @@ def path_cost(problem, nodes: np.ndarray) -> float:
     dirs = gk.path_edges(problem.nbr, nodes)
     if (dirs < 0).any():
         return math.inf
-    return float(problem.cost[nodes[:-1], dirs].sum())
+    return float(problem.cost[nodes[:-1], dirs].astype(np.float64).sum())
 
 
 def empty_result(*, status: PlanStatus, reason: str, planner: str, seed: int, problem, plan_time_s: float,

@@ -161,7 +161,8 @@ def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_m
                         p.separation_m, obs_weight, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m,
                         goal_xyz, p.goal, el, el_dirs, len(el), elite_weight)
     ants = [(trails[k, :tl[k]].tolist(), bool(reached[k]), costs[k]) for k in range(n_ants)]
-    return ants, ak.materialise(tau, last, it, decay, tau_min)
+    ak.materialise(tau, last, it, decay, tau_min, tau)
+    return ants, tau
 
 
 @pytest.mark.parametrize("mode", [ak.MODE_DEFAULT, ak.MODE_PAPER])
@@ -194,7 +195,8 @@ def test_lazy_evaporation__equals_eager_evaporation_over_iterations():
     tau = np.array([[1.0, 0.2], [3.0, 0.06]], np.float32)
     last = np.array([0, 2], np.int32)  # node 1 was touched at the end of iteration 2
     decay = (1.0 - rho) ** np.arange(10)
-    got = ak.materialise(tau, last, 5, decay, tau_min)
+    got = np.empty_like(tau)
+    ak.materialise(tau, last, 5, decay, tau_min, got)
     eager = tau.astype(float).copy()
     for it in range(1, 6):
         if it > 0:
