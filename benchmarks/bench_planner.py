@@ -159,6 +159,66 @@ def window_bench(seeds, ablation, only=None):
     return table
 
 
+def air_bench(seeds):
+    """Copter on the rolling window: 5 layers, 26-connected, towers and a no-fly sphere."""
+    from gdgaco_mav.config import load_vehicle
+    from gdgaco_mav.plan import build_problem, plan
+    from gdgaco_mav.world.obstacles import Cylinder, Sphere
+    copter = load_vehicle("copter")
+    label, tile, (r0, c0) = WINDOWS[1]
+    t = _load(tile).window(r0, r0 + 100, c0, c0 + 100)
+    xy = lambda r, c: tuple(float(v) for v in t.cell_center_xy(r, c))  # noqa: E731
+    obstacles = [Cylinder(x_m=xy(50, 50)[0], y_m=xy(50, 50)[1], radius_m=600.0),
+                 Cylinder(x_m=xy(30, 30)[0], y_m=xy(30, 30)[1], radius_m=300.0),
+                 Sphere(x_m=xy(70, 70)[0], y_m=xy(70, 70)[1], z_m=float(t.elevation_m[70, 70]) + 60.0,
+                        radius_m=500.0)]
+    t0 = time.perf_counter()
+    p = build_problem(t, copter, xy(3, 3), xy(96, 96), obstacles=obstacles)
+    build_s = time.perf_counter() - t0
+    mem_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.length_m, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
+    ref = plan(p, planner="astar")
+    rows = _runs(p, p.params, seeds, ref)
+    s = _summary(rows)
+    print(f"\nair: copter on {label}, 100x100x{p.n_layers} layers ({p.layers_agl_m.min():.0f}-"
+          f"{p.layers_agl_m.max():.0f} m AGL), 26-connected, 3 obstacles; build_problem {1e3 * build_s:.0f} ms, "
+          f"graph {mem_mb:.0f} MB ({p.n_nodes} nodes)")
+    print(f"  optimum: length {ref.length_m:.0f} m, energy {ref.energy_j / 1e3:.1f} kJ; A* {1e3 * ref.plan_time_s:.1f} ms")
+    print(_fmt("gdgaco default", s))
+
+
+def warm_replan_bench():
+    """200x200 window: a first plan, then re-plans from cells along it, warm-started."""
+    import statistics as st
+
+    from gdgaco_mav.config import load_vehicle
+    from gdgaco_mav.plan import build_problem, plan
+    ugv = load_vehicle("ugv")
+    label, tile, (r0, c0) = WINDOWS[1]
+    t = _load(tile).window(r0, r0 + 200, c0, c0 + 200)
+    start, goal = _endpoints(t, ugv, ((5, 5), (194, 194)))
+    p = build_problem(t, ugv, start, goal)
+    first = plan(p, seed=0)
+    ref = plan(p, planner="astar")
+    warm, cold, rebuilt, ratio = [], [], [], []
+    idx = list(range(5, len(first.cells) - 5, max(1, len(first.cells) // 20)))
+    for k in idx:
+        r, c = (int(v) for v in first.cells[k])
+        xy = tuple(float(v) for v in t.cell_center_xy(r, c))
+        q = p.with_start(xy, start_time_s=float(first.times_s[k]))
+        a = plan(q, seed=k, warm_start=first)
+        warm.append(a.plan_time_s)
+        cold.append(plan(q, seed=k).plan_time_s)
+        t0 = time.perf_counter()
+        plan(build_problem(t, ugv, xy, goal), seed=k, warm_start=first)
+        rebuilt.append(time.perf_counter() - t0)
+        ratio.append(a.length_m / plan(q, planner="astar").length_m)
+    print(f"\nwarm re-plan, 200x200 {label}: first plan {1e3 * first.plan_time_s:.1f} ms "
+          f"(L/opt {first.length_m / ref.length_m:.4f}); {len(idx)} re-plans from cells along it:")
+    print(f"  Problem.with_start + warm_start: median {1e3 * st.median(warm):.2f} ms (max {1e3 * max(warm):.2f}),"
+          f" L/opt median {st.median(ratio):.4f}; cold (no pheromone) {1e3 * st.median(cold):.2f} ms;"
+          f" build_problem again + warm plan {1e3 * st.median(rebuilt):.1f} ms")
+
+
 def full_tile(seeds_n: int):
     """Run in a fresh process so that ru_maxrss is this run's peak."""
     from gdgaco_mav.config import PlannerParams, load_vehicle
@@ -236,6 +296,8 @@ def main() -> int:
     window_bench(seeds, args.ablation, args.window)
     if args.quick:
         return 0
+    air_bench(seeds)
+    warm_replan_bench()
     print(f"\nfull tile {FULL_TILE} (fresh process, {args.seeds} seeds):")
     res = subprocess.run([sys.executable, __file__, "--full-tile-only", "--seeds", str(args.seeds)],
                          capture_output=True, text=True, cwd=REPO)
