@@ -166,11 +166,13 @@ class PlannerParams:
     tau_min: float = 0.01  #: lower pheromone bound (both modes: eq. 20 may subtract below 0)
     tau_max: float = 20.0  #: upper pheromone bound (default mode only)
     elite_weight: float = 1.0  #: deposit weight of the best-so-far ant (default mode only)
+    heuristic: Literal["cost_to_go", "distance"] = "cost_to_go"  #: eta of eq. 22 in default mode
 
     def __post_init__(self) -> None:
         _check(self.mode in ("default", "paper"), "mode: expected 'default' or 'paper'")
         _check(0 < self.tau_min < self.tau_max, "tau_min/tau_max: need 0 < tau_min < tau_max")
         _check(self.elite_weight >= 0, "elite_weight: must be >= 0")
+        _check(self.heuristic in ("cost_to_go", "distance"), "heuristic: expected 'cost_to_go' or 'distance'")
         _check(self.ants >= 1, "ants: must be >= 1")
         _check(self.iterations >= 1, "iterations: must be >= 1")
         _check(0 < self.rho < 1, "rho: must be in (0, 1)")
@@ -223,10 +225,13 @@ class LinkParams:
     retries: int = 5
     signing_key_file: str = ""
     require_signing: bool = False
+    adaptive_item_timeout: bool = False  #: item timeout from the measured round trip (≤ item_timeout_s)
+    min_item_timeout_s: float = 0.02  #: floor of the adaptive item timeout
 
     def __post_init__(self) -> None:
         _check(1 <= self.system_id <= 255 and 0 <= self.component_id <= 255, "system_id/component_id out of range")
         _check(self.transfer_timeout_s > 0 and self.item_timeout_s > 0, "timeouts must be > 0")
+        _check(self.min_item_timeout_s > 0, "min_item_timeout_s: must be > 0")
         _check(self.retries >= 0, "retries: must be >= 0")
 
 

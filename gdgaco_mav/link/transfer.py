@@ -181,8 +181,8 @@ class MissionTransferClient:
 
     def __init__(self, *, own_system: int, own_component: int, target_system: int,
                  target_component: int = 1, timeout_s: float = 1.5, item_timeout_s: float = 0.25,
-                 retries: int = 5) -> None:
-        if timeout_s <= 0 or item_timeout_s <= 0 or retries < 0:
+                 retries: int = 5, adaptive_timeout: bool = False, min_item_timeout_s: float = 0.02) -> None:
+        if timeout_s <= 0 or item_timeout_s <= 0 or retries < 0 or min_item_timeout_s <= 0:
             raise ValueError("timeouts must be > 0 and retries >= 0")
         self.own_system = own_system
         self.own_component = own_component
@@ -191,6 +191,10 @@ class MissionTransferClient:
         self.timeout_s = timeout_s
         self.item_timeout_s = item_timeout_s
         self.retries = retries
+        self.adaptive_timeout = adaptive_timeout
+        self.min_item_timeout_s = min_item_timeout_s
+        self._srtt: float | None = None  # smoothed item round-trip time (RFC 6298), kept across transfers
+        self._rttvar = 0.0
         self._reset()
         self.outcome: TransferOutcome | None = None
 
@@ -200,7 +204,9 @@ class MissionTransferClient:
         return cls(own_system=params.system_id, own_component=params.component_id,
                    target_system=params.target_system, target_component=params.target_component,
                    timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
-                   retries=params.retries)
+                   retries=params.retries,
+                   adaptive_timeout=getattr(params, "adaptive_item_timeout", False),
+                   min_item_timeout_s=getattr(params, "min_item_timeout_s", 0.02))
 
     # --- state ------------------------------------------------------------------------
     def _reset(self) -> None:
@@ -210,12 +216,14 @@ class MissionTransferClient:
         self._items: tuple[MissionItem, ...] = ()
         self._first = 0  # first seq of the transfer (partial write: start_index)
         self._last = -1  # last seq of the transfer
-        self._highest = -1  # upload: highest seq requested so far; download: last seq received
+        self._highest = -1  # upload: newest seq sent (requested, or inferred after INVALID_SEQUENCE)
         self._received: list[MissionItem] = []
         self._count = 0
         self._tries = 0  # consecutive timeouts at the current sequence
         self._resends = 0
-        self._final_resent = False
+        self._copies = 0  # upload: times item _highest was sent; download: times the request was sent
+        self._sent_at: float | None = None  # first send of the newest item/request (RTT sample)
+        self._last_item_seq = -1  # seq of the last item we sent
         self._last_sent: Any = None
         self._current_target = -1
         self.deadline_s = math.inf
@@ -336,11 +344,11 @@ class MissionTransferClient:
             self._finish(MissionResult.TIMEOUT, f"no answer after {self.retries} retries ({self.step.value})")
             return []
         self._resends += 1
-        if self.step is Step.SEND_ITEMS and self._highest == self._last:
-            self._final_resent = True
+        if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS):
+            self._copies += 1
         log.debug("mission %s: timeout in %s, resend %d/%d", self.operation.value, self.step.value,  # type: ignore[union-attr]
                   self._tries, self.retries)
-        wait = self.item_timeout_s if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS) else self.timeout_s
+        wait = self._item_wait() if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS) else self.timeout_s
         return self._send(now_s, self._last_sent, wait)
 
     def on_message(self, now_s: float, msg: Any) -> list[Any]:
@@ -375,6 +383,28 @@ class MissionTransferClient:
         self.deadline_s = now_s + wait_s
         return [msg]
 
+    def _item_wait(self) -> float:
+        """Item timeout: fixed, or (adaptive) srtt + 4·rttvar clamped to [min, item_timeout_s]."""
+        if not self.adaptive_timeout or self._srtt is None:
+            return self.item_timeout_s
+        return min(self.item_timeout_s, max(self.min_item_timeout_s, self._srtt + 4.0 * self._rttvar))
+
+    def _rtt_sample(self, now_s: float) -> None:
+        """Karn's rule: only answers to a message sent once are timed."""
+        if self._sent_at is None or self._copies != 1:
+            return
+        rtt = max(0.0, now_s - self._sent_at)
+        if self._srtt is None:
+            self._srtt, self._rttvar = rtt, rtt / 2.0
+        else:
+            self._rttvar = 0.75 * self._rttvar + 0.25 * abs(self._srtt - rtt)
+            self._srtt = 0.875 * self._srtt + 0.125 * rtt
+
+    def _send_item(self, now_s: float, seq: int) -> list[Any]:
+        self._last_item_seq = seq
+        item = self._items[seq - self._first]
+        return self._send(now_s, item_to_msg(item, self.target_system, self.target_component), self._item_wait())
+
     def _ack(self, result: MissionResult) -> Any:
         return mavlink.MAVLink_mission_ack_message(self.target_system, self.target_component,
                                                    int(result), self.mission_type)
@@ -400,22 +430,34 @@ class MissionTransferClient:
             log.debug("ignoring request for seq %d, next is %d (stale?)", seq, self._highest + 1)
             return []
         if seq == self._highest + 1:
+            if self._highest >= self._first:
+                self._rtt_sample(now_s)
             self._highest = seq
             self._tries = 0
-            self._final_resent = False
+            self._copies = 1
+            self._sent_at = now_s
         else:
             self._resends += 1  # a re-request: answer it, the vehicle bounds its own retries
-            if seq == self._last:
-                self._final_resent = True
+            if seq == self._highest:
+                self._copies += 1
         self.step = Step.SEND_ITEMS
-        item = self._items[seq - self._first]
-        return self._send(now_s, item_to_msg(item, self.target_system, self.target_component),
-                          self.item_timeout_s)
+        return self._send_item(now_s, seq)
 
     def _on_upload_ack(self, now_s: float, msg: Any) -> list[Any]:
         result = MissionResult.from_wire(msg.type)
         all_sent = self.step is Step.SEND_ITEMS and self._highest == self._last
         if result is MissionResult.INVALID_SEQUENCE:
+            # Not fatal. When it answers a re-sent copy of our newest item, the vehicle already
+            # holds that item and waits for the next (its request was lost): send the next one
+            # now instead of waiting for its re-request (ArduPilot re-asks only every second).
+            if (self.step is Step.SEND_ITEMS and self._copies >= 2 and self._highest < self._last
+                    and self._last_item_seq == self._highest):
+                log.debug("INVALID_SEQUENCE after re-sent item %d: sending %d", self._highest, self._highest + 1)
+                self._highest += 1
+                self._tries = 0
+                self._copies = 1
+                self._sent_at = None  # not requested: no RTT sample
+                return self._send_item(now_s, self._highest)
             log.debug("INVALID_SEQUENCE during upload (not fatal)")
             return []
         if result.ok:
@@ -424,7 +466,7 @@ class MissionTransferClient:
             else:
                 log.debug("ignoring ACCEPTED ack before all items were requested (stale)")
             return []
-        if result is MissionResult.ERROR and all_sent and self._final_resent:
+        if result is MissionResult.ERROR and all_sent and self._copies >= 2:
             # ArduPilot answers a re-sent final item with ERROR ("not receiving"): it had finished
             self._finish(MissionResult.ACCEPTED, "final ACK lost", ack_lost=True)
             return []
@@ -445,7 +487,9 @@ class MissionTransferClient:
     def _request(self, now_s: float, seq: int) -> list[Any]:
         msg = mavlink.MAVLink_mission_request_int_message(self.target_system, self.target_component,
                                                           seq, self.mission_type)
-        return self._send(now_s, msg, self.item_timeout_s)
+        self._copies = 1
+        self._sent_at = now_s
+        return self._send(now_s, msg, self._item_wait())
 
     def _on_item(self, now_s: float, msg: Any) -> list[Any]:
         seq = int(msg.seq)
@@ -453,6 +497,7 @@ class MissionTransferClient:
             log.debug("ignoring item %d, expected %d", seq, len(self._received))
             return []
         self._received.append(item_from_msg(msg))
+        self._rtt_sample(now_s)
         self._tries = 0
         if len(self._received) == self._count:
             ack = self._ack(MissionResult.ACCEPTED)
