@@ -119,6 +119,7 @@ def window_bench(seeds, ablation, only=None):
     if ablation:
         variants.update({
             "paper": dataclasses.replace(base, mode="paper"),
+            "default, eta = 1/d": dataclasses.replace(base, heuristic="distance"),
             "default, gain off": dataclasses.replace(base, gain=False),
             "paper, gain off": dataclasses.replace(base, mode="paper", gain=False),
             "default, energy off": dataclasses.replace(base, energy_weight=0.0),

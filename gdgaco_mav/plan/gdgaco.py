@@ -5,7 +5,8 @@ evaporation ρ, eq. 18–21 gain applied by eq. 20 on every ant's trail):
 
 * ``paper``: η = 1/d_ij (eq. 23), progress by the straight-line distances of eq. 11, deposit as
   eq. 25 (normalised), pheromone bounded below only (the gain may subtract more than there is).
-* ``default``: progress and η from the exact cost-to-go field of the problem (one reverse
+* ``default``: progress and η (``heuristic = "cost_to_go"``; ``"distance"`` keeps eq. 23's
+  η = 1/d_ij) from the exact cost-to-go field of the problem (one reverse
   Dijkstra from the goal, cached on the problem and shared by in-flight re-plans), deposit scaled
   by the ant's quality, the best-so-far ant deposits too (elitist), pheromone in
   [tau_min, tau_max].
@@ -55,6 +56,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
                             problem=problem, plan_time_s=time.perf_counter() - t_start)
     paper = params.mode == "paper"
     mode = ak.MODE_PAPER if paper else ak.MODE_DEFAULT
+    eta_mode = ak.MODE_PAPER if paper or params.heuristic == "distance" else ak.MODE_DEFAULT
     tau_min = params.tau_min
     tau_max = math.inf if paper else params.tau_max
     elite_weight = 0.0 if paper else params.elite_weight
@@ -94,7 +96,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     stop = "iterations"
     for it in range(1, params.iterations + 1):
         gk_args = (problem.nbr, problem.cost, problem.length_m, problem.energy_j, problem.deg_count, h,
-                   tau, last, it, decay, tau_min, problem.start, problem.goal, mode, params.alpha, params.beta,
+                   tau, last, it, decay, tau_min, problem.start, problem.goal, eta_mode, params.alpha, params.beta,
                    nx, problem.n_layers, t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m,
                    problem.moving, problem.separation_m, problem.speed_m_s, problem.start_time_s,
                    rng_state, stamp, 1 + (it - 1) * ants, trails, trail_dirs, trail_len, reached,
