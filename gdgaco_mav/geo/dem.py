@@ -657,16 +657,26 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
                                     src_nodata=np.nan, dst_transform=dst_transform, dst_crs=dst_crs,
                                     dst_nodata=np.nan, resampling=Resampling.bilinear, warp_mem_limit=_WARP_MEM_MB)
             del filled
-            take = ~np.isnan(part) if first else np.isnan(elev) & ~np.isnan(part)
-            if not first:
-                elev[take] = part[take]
-            del part
             if voids.any():
                 vpart = np.zeros((ny, nx), dtype=np.uint8)
                 rasterio.warp.reproject(voids.view(np.uint8), vpart, src_transform=src_transform,
                                         src_crs=src_crs, dst_transform=dst_transform, dst_crs=dst_crs,
                                         resampling=Resampling.max, warp_mem_limit=_WARP_MEM_MB)
-                vmask[take] = vpart[take].astype(bool)
+                vpart = vpart.view(bool)
+            else:
+                vpart = None
+            if first:
+                if vpart is not None:
+                    vmask = vpart
+            else:
+                # a cell takes this group's height where it had none yet, or where it only had a
+                # filled void and this group has a real height there
+                use = ~np.isnan(part) & np.isnan(elev)
+                if vmask.any():
+                    use |= ~np.isnan(part) & vmask & (~vpart if vpart is not None else True)
+                elev[use] = part[use]
+                vmask[use] = vpart[use] if vpart is not None else False
+            del part
             del voids
         if not any_valid:
             raise AllVoidError(f"the {label} holds no valid elevation in {', '.join(s.path for s in sources)} "

@@ -267,3 +267,74 @@ def test_load_terrain__bad_resolution_and_no_files(sample_dir):
 def test_errors__are_gdgaco_errors_with_exit_code_2():
     for cls in (TerrainFileError, TerrainBoundsError, AllVoidError):
         assert issubclass(cls, GdgacoError) and cls.exit_code == 2
+
+
+def test_mosaic__latitude_seam_shares_the_row_once(tmp_path):
+    south = rolling_tile(seed=3)
+    north = rolling_tile(seed=4)
+    north[-1, :] = south[0, :]  # SRTM neighbours share the edge row, values equal
+    a = write_hgt(tmp_path / "N10E010.hgt", south)
+    b = write_hgt(tmp_path / "N11E010.hgt", north)
+    m = read_mosaic([a, b])
+    assert m.heights_m.shape == (2401, 1201)
+    assert np.array_equal(m.heights_m[:1201], north.astype(np.float32))
+    assert np.array_equal(m.heights_m[1200:], south.astype(np.float32))
+    t = load_terrain([a, b], bounds_wgs84=(10.3, 10.8, 10.7, 11.2))  # straddles lat 11
+    assert np.isfinite(t.elevation_m).all() and t.voids_filled == 0
+
+
+def test_load_terrain__a_void_in_one_tile_is_taken_from_its_neighbour(tmp_path):
+    west, east = rolling_tile(seed=5), rolling_tile(seed=6)
+    east[:, 0] = west[:, -1]
+    west[500:510, -1] = -32768  # void on the shared column in the west tile only
+    a = write_hgt(tmp_path / "N10E010.hgt", west)
+    b = write_hgt(tmp_path / "N10E011.hgt", east)
+    m = read_mosaic([a, b])
+    assert not m.void_mask.any()
+    assert np.array_equal(m.heights_m[500:510, 1200], east[500:510, 0].astype(np.float32))
+
+
+def test_load_terrain__files_in_different_crs_are_composited_in_order(shared_data, tmp_path):
+    """A UTM GeoTIFF of part of N50E008 first, the .hgt second: the .hgt fills the rest."""
+    hgt = _tile(shared_data, "N50E008")
+    from rasterio.warp import calculate_default_transform, reproject
+
+    with rasterio.open(hgt) as src:
+        win = rasterio.windows.from_bounds(8.3, 50.3, 8.5, 50.5, transform=src.transform)
+        win = win.round_offsets().round_lengths()  # whole pixels, or the copy is misregistered
+        data = src.read(1, window=win).astype(np.float32)
+        data[data == -32768] = np.nan
+        st = src.window_transform(win)
+        tr, w, h = calculate_default_transform(src.crs, "EPSG:32632", data.shape[1], data.shape[0],
+                                               *rasterio.windows.bounds(win, src.transform), resolution=90.0)
+        utm = np.full((h, w), np.nan, np.float32)
+        reproject(data, utm, src_transform=st, src_crs=src.crs, dst_transform=tr, dst_crs="EPSG:32632",
+                  src_nodata=np.nan, dst_nodata=np.nan, resampling=rasterio.enums.Resampling.bilinear)
+    tif = write_geotiff(tmp_path / "utm.tif", utm, crs="EPSG:32632", transform=tr, nodata=np.nan)
+    bounds = (8.4, 50.35, 8.6, 50.45)  # half inside the UTM file, half only in the tile
+    both = load_terrain([tif, hgt], bounds_wgs84=bounds, resolution_m=92.0)
+    only = load_terrain(hgt, bounds_wgs84=bounds, resolution_m=92.0)
+    assert load_terrain([tif, hgt], bounds_wgs84=bounds).resolution_m == pytest.approx(90.0)  # finest
+    assert both.shape == only.shape and np.isfinite(both.elevation_m).all()
+    x_edge = both.frame.to_local(50.4, 8.5)[0]
+    xs, _ = both.cell_center_xy(0, np.arange(both.shape[1]))
+    east = xs > x_edge + 500  # only the .hgt there: identical
+    np.testing.assert_allclose(both.elevation_m[:, east], only.elevation_m[:, east], atol=1e-3)
+    west = xs < x_edge - 500  # the UTM file (twice resampled): close
+    diff = both.elevation_m[:, west] - only.elevation_m[:, west]
+    assert np.median(np.abs(diff)) < 1.5 and abs(float(diff.mean())) < 0.5
+    assert not np.array_equal(both.elevation_m[:, west], only.elevation_m[:, west])  # really the UTM file
+
+
+def test_open__hgt_gz_in_memory_fallback_reads_like_gdal(shared_data, tmp_path):
+    from gdgaco_mav.geo import dem
+
+    src = _tile(shared_data, "N50E009")
+    g = tmp_path / "n50e009.hgt.gz"
+    with open(src, "rb") as fi, gzip.open(g, "wb", compresslevel=1) as fo:
+        shutil.copyfileobj(fi, fo)
+    ds = dem._open_hgt_gz_in_memory(str(g))
+    with rasterio.open(src) as ref:
+        assert ds.bounds == pytest.approx(ref.bounds)
+        assert np.array_equal(ds.read(1), ref.read(1))
+    ds.close()
