@@ -185,6 +185,11 @@ def run(args: argparse.Namespace) -> int:
                            obstacles=obstacles, params=cfg.planner)
     result = progress.run(f"planning with {args.planner}", plan, problem, planner=args.planner,
                           seed=args.seed, time_budget_s=args.time_budget)
+    if result.status.value == "invalid_input":
+        from gdgaco_mav.errors import UsageError
+
+        raise UsageError(f"--start {args.start[0]},{args.start[1]} / --goal {args.goal[0]},{args.goal[1]}: "
+                         f"{result.reason or 'invalid input'} (the planner refused the request)")
     if not result.ok:
         raise NoPathError(f"no path from {args.start[0]},{args.start[1]} to {args.goal[0]},{args.goal[1]}: "
                           f"{result.reason or result.status.value} ({result.status.value})",

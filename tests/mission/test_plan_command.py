@@ -108,6 +108,14 @@ def test_bad_input_is_one_line_and_non_zero(tmp_path, dem, capsys, args, match):
     assert not (tmp_path / "m.plan").exists() and not (tmp_path / "m.kml").exists()
 
 
+def test_start_equal_to_goal_is_bad_input(tmp_path, dem, capsys):
+    rc = _plan("--dem", dem, "--start", "50.10,8.50", "--goal", "50.10,8.50", "--planner", "astar",
+               "--out", tmp_path / "m.plan")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "start_equals_goal" in err[0]
+    assert not (tmp_path / "m.plan").exists()
+
+
 class _nothing:
     def __enter__(self):
         return self

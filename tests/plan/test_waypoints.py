@@ -198,3 +198,32 @@ def test_shortcut_that_costs_more_energy_is_refused(terrain_of, ugv):
     assert route.ground_m.min() > 99.0 and route.n_waypoints >= 3  # it does not cross the trench
     shallow = _trench(terrain_of, 1.0)  # a dip of 1 m: the straight line is cheaper and taken
     assert path_to_waypoints(_cells_path(shallow, _detour()), terrain=shallow, profile=ugv).n_waypoints == 2
+
+
+@pytest.mark.parametrize("vehicle", ["ugv", "copter"])
+def test_on_planned_paths_every_segment_is_valid_and_never_costs_more(hills_terrain, xy_of, vehicle, request):
+    """Property over seeded random hills: A*'s path → waypoints is valid end to end, keeps start
+    and goal, is no longer and needs no more energy than the planner's own polyline."""
+    from gdgaco_mav.plan import build_problem, plan
+
+    profile = request.getfixturevalue(vehicle)
+    rng = np.random.default_rng(42)
+    checked = 0
+    for seed in range(6):
+        t = hills_terrain(36, seed=seed, amp_m=60.0)
+        start = xy_of(t, *rng.integers(1, 8, 2))
+        goal = xy_of(t, *rng.integers(28, 35, 2))
+        obstacles = [Cylinder(x_m=0.5 * (start[0] + goal[0]), y_m=0.5 * (start[1] + goal[1]), radius_m=60.0)]
+        res = plan(build_problem(t, profile, start, goal, obstacles=obstacles), planner="astar")
+        if not res.ok:
+            continue
+        route = path_to_waypoints(res.xyz_m, terrain=t, profile=profile, obstacles=obstacles)
+        polyline = path_to_waypoints(res.xyz_m, terrain=t, profile=profile, obstacles=obstacles, shortcut=False)
+        assert route.valid, f"seed {seed}"
+        assert np.allclose(route.xyz_m[0, :2], res.xyz_m[0, :2]) and np.allclose(route.xyz_m[-1, :2], res.xyz_m[-1, :2])
+        assert route.energy_j <= polyline.energy_j * (1 + 1e-6) + 1e-6
+        assert route.n_waypoints <= polyline.n_waypoints
+        sep = profile.vehicle.radius_m + profile.vehicle.clearance_m
+        assert route.min_clearance_m >= sep - 1e-6
+        checked += 1
+    assert checked >= 4
