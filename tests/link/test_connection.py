@@ -155,3 +155,19 @@ def test_split_serial__device_with_baud():
 def test_open__bad_url_is_a_link_error():
     with pytest.raises(LinkError, match="--connect"):
         MavlinkLink.open("tcp:127.0.0.1:1")  # nothing listens on port 1
+
+
+def test_link__signing_key_in_config_signs_outgoing_and_persists_timestamp(tmp_path):
+    key = tmp_path / "k.key"
+    key.write_text("ab" * 32)
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(2.0)
+    params = LinkParams(signing_key_file=str(key), require_signing=True)
+    with open_link(rx.getsockname()[1], params=params) as link:
+        link.recv(0.01)
+        data, _ = rx.recvfrom(4096)
+        assert link.signing is not None and link.signing.require_signing
+    rx.close()
+    assert data[0] == 0xFD and data[2] & 0x01  # MAVLink 2, signed
+    assert int((tmp_path / "k.key.timestamp").read_text()) > 0
