@@ -52,9 +52,15 @@ def _child(paths: list[str]) -> None:
         if i == 0:  # peak of one load in a fresh process (imports included)
             rss_mb = _peak_rss_mb()
         shape, res, voids = t.shape, t.resolution_m, t.voids_filled
+        if i == 0:
+            from gdgaco_mav.geo.slope import slope_deg
+
+            t0 = time.perf_counter()
+            slope_deg(t)
+            slope_s = time.perf_counter() - t0
         del t
     print(json.dumps({"first_s": times[0], "best_s": min(times), "peak_rss_mb": rss_mb,
-                      "import_rss_mb": base_mb, "shape": list(shape), "resolution_m": res, "voids": voids}))
+                      "import_rss_mb": base_mb, "slope_s": slope_s, "shape": list(shape), "resolution_m": res, "voids": voids}))
 
 
 def synth_srtm1(src: Path, out_dir: Path) -> Path:
@@ -80,7 +86,7 @@ def _run_case(name: str, paths: list[Path]) -> dict:
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     print(f"{name:28s} first {res['first_s']:.2f} s  best {res['best_s']:.2f} s  "
           f"peak RSS {res['peak_rss_mb']:.0f} MB (imports {res['import_rss_mb']:.0f})  grid {res['shape'][0]}x{res['shape'][1]} "
-          f"@ {res['resolution_m']:.1f} m  voids {res['voids']}")
+          f"@ {res['resolution_m']:.1f} m  voids {res['voids']}  slope_deg {res['slope_s']:.2f} s")
     return res
 
 

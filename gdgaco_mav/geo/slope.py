@@ -50,20 +50,28 @@ def slope_deg(terrain: Terrain | np.ndarray, resolution_m: float | None = None) 
         res = float(resolution_m)
     if z.ndim != 2:
         raise ValueError(f"heights must be 2-D, got shape {z.shape}")
-    zf = z.astype(np.float64, copy=False)
+    # float32 heights (a Terrain) stay float32: the difference of two float32 heights is exact
+    # enough (< 1 mm); anything else is computed in float64
+    zf = z if z.dtype == np.float32 else z.astype(np.float64, copy=False)
     ny, nx = zf.shape
-    steepest = np.zeros((ny, nx), dtype=np.float64)
-    for dr, dc in NEIGHBOURS_8:
-        run = res * (math.sqrt(2.0) if dr and dc else 1.0)
-        # cells (r, c) whose neighbour (r+dr, c+dc) is inside the grid
-        r0, r1 = max(0, -dr), ny - max(0, dr)
-        c0, c1 = max(0, -dc), nx - max(0, dc)
-        if r0 >= r1 or c0 >= c1:
-            continue
-        here = zf[r0:r1, c0:c1]
-        there = zf[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
-        np.maximum(steepest[r0:r1, c0:c1], np.abs(there - here) / run, out=steepest[r0:r1, c0:c1])
-    return np.degrees(np.arctan(steepest)).astype(np.float32)
+    steepest = np.zeros((ny, nx), dtype=zf.dtype)
+    inv_diag = zf.dtype.type(1.0 / math.sqrt(2.0))
+    # each neighbour pair once: east, south, south-east, south-west differences, then credit both ends
+    pairs = (
+        ((slice(None), slice(1, None)), (slice(None), slice(None, -1)), 1),
+        ((slice(1, None), slice(None)), (slice(None, -1), slice(None)), 1),
+        ((slice(1, None), slice(1, None)), (slice(None, -1), slice(None, -1)), 0),
+        ((slice(1, None), slice(None, -1)), (slice(None, -1), slice(1, None)), 0),
+    )
+    for a, b, straight in pairs:
+        d = np.abs(zf[a] - zf[b])
+        if not straight:
+            d *= inv_diag
+        if d.size:
+            np.maximum(steepest[a], d, out=steepest[a])
+            np.maximum(steepest[b], d, out=steepest[b])
+    steepest /= zf.dtype.type(res)
+    return np.degrees(np.arctan(steepest)).astype(np.float32, copy=False)
 
 
 def _band(vehicle) -> tuple[float, float]:
