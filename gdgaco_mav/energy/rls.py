@@ -22,6 +22,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+import dataclasses
+
+from gdgaco_mav.config import GroundEnergyParams
 from gdgaco_mav.energy.models import G_M_S2
 
 
@@ -117,6 +120,17 @@ class GroundEnergyRLS:
     def internal_resistance_n(self, *, weight_n: float, rolling_resistance: float, grade_rad: float = 0.0) -> float:
         """``C_int`` in newtons from the coefficient: ``(C - γ - f) · W``."""
         return (self.coefficient - grade_rad - rolling_resistance) * weight_n
+
+    def params(self, base: GroundEnergyParams, *, weight_n: float, grade_rad: float = 0.0) -> GroundEnergyParams:
+        """``base`` with the estimated ``b`` and ``C_int`` (for the planner's next edge costs).
+
+        ``C_int`` is floored at 0 and ``b`` at 0, so a poor early estimate cannot make the model
+        produce energy.
+        """
+        c_int = self.internal_resistance_n(weight_n=weight_n, rolling_resistance=base.rolling_resistance,
+                                           grade_rad=grade_rad)
+        return dataclasses.replace(base, internal_resistance_n=max(0.0, c_int),
+                                   onboard_power_w=max(0.0, self.onboard_power_w))
 
     def predict_power_w(self, speed_m_s: ArrayLike, weight_n: ArrayLike, accel_m_s2: ArrayLike = 0.0) -> np.ndarray | float:
         """Power the current estimate predicts, W: ``b + C v W + m a v``."""

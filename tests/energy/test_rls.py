@@ -51,6 +51,19 @@ def test_rls__internal_resistance_in_newtons_from_the_coefficient():
     assert est.internal_resistance_n(weight_n=MASS * G_M_S2, rolling_resistance=F) == pytest.approx(C_INT_N, rel=1e-6)
 
 
+def test_rls__estimate_becomes_profile_params_for_the_planner():
+    from gdgaco_mav.config import GroundEnergyParams
+
+    base = GroundEnergyParams(rolling_resistance=F, internal_resistance_n=99.0, onboard_power_w=1.0)
+    est = GroundEnergyRLS(forgetting=1.0)
+    est.update_many(*_samples(np.random.default_rng(3), 400, noise=0.0))
+    p = est.params(base, weight_n=MASS * G_M_S2)
+    assert p.internal_resistance_n == pytest.approx(C_INT_N, rel=1e-6)
+    assert p.onboard_power_w == pytest.approx(B_W, rel=1e-6)
+    assert p.rolling_resistance == F
+    assert GroundEnergyRLS().params(base, weight_n=500.0).internal_resistance_n == 0.0  # no samples: floored
+
+
 def test_rls__forgetting_tracks_a_change_of_onboard_power():
     rng = np.random.default_rng(11)
     est = GroundEnergyRLS(forgetting=0.97)

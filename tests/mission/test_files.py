@@ -150,8 +150,9 @@ def mavsdk_systems():
 
 @pytest.mark.parametrize("autopilot,ap_id", [("ardupilot", 3), ("px4", 12)])
 @pytest.mark.parametrize("profile", [COPTER, UGV], ids=["copter", "ugv"])
-def test_mavsdk_reads_the_plan_items_we_built(tmp_path, mavsdk_systems, autopilot, ap_id, profile):
-    m = _mission(autopilot, profile)
+@pytest.mark.parametrize("alt_frame", ["relative", "terrain", "amsl"])
+def test_mavsdk_reads_the_plan_items_we_built(tmp_path, mavsdk_systems, autopilot, ap_id, profile, alt_frame):
+    m = _mission(autopilot, profile, alt_frame=alt_frame)
     path = write_mission(tmp_path / "m.plan", m)
     data = mavsdk_systems[ap_id].import_qgroundcontrol_mission(str(path))
     assert [_from_mavsdk(it) for it in data.mission_items] == list(m.items)
