@@ -338,3 +338,17 @@ def test_open__hgt_gz_in_memory_fallback_reads_like_gdal(shared_data, tmp_path):
         assert ds.bounds == pytest.approx(ref.bounds)
         assert np.array_equal(ds.read(1), ref.read(1))
     ds.close()
+
+
+def test_load_terrain__srtm1_tile_is_recognised_at_30_m(tmp_path):
+    u = np.linspace(0, 6 * np.pi, 3601)
+    z = np.round(400 + 80 * np.sin(u)[:, None] + 60 * np.cos(1.7 * u)[None, :]).astype(np.int16)  # cheap, smooth
+    p = write_hgt(tmp_path / "N10E010.hgt", z)
+    t = load_terrain(p, bounds_wgs84=(10.40, 10.40, 10.45, 10.45))
+    assert t.resolution_m == pytest.approx(30.7, abs=0.1)  # 1 arc-second of latitude at 10° N
+    with rasterio.open(p) as ds:
+        assert ds.shape == (3601, 3601)
+    lat, lon, _ = t.frame.to_geodetic(*t.cell_center_xy(10, 10))
+    row, col = (11 - float(lat)) * 3600, (float(lon) - 10) * 3600
+    assert float(t.elevation_m[10, 10]) == pytest.approx(
+        float(z[int(round(row)), int(round(col))]), abs=3.0)
