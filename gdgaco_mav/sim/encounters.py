@@ -129,7 +129,10 @@ def make_encounter(terrain: Terrain, profile: VehicleProfile, rng: np.random.Gen
         oz = float(pos[2] + (rng.uniform(-3, 3) if air else 0.0))
         obstacles.append(MovingObstacle(id=f"{sub}{k}", x_m=ox - vx * t_star, y_m=oy - vy * t_star, z_m=oz,
                                         vx_m_s=vx, vy_m_s=vy, radius_m=radius, t0_s=0.0, height_m=height))
-    threat = threat or ThreatParams(sensing_range_m=2000.0 if air else 300.0, cid_threshold=30.0 if air else 60.0)
+    # C_Id = d / (V_ob·Δt) ignores the vehicle's own speed: for the UGV's slow obstacles (0.5–1.2 m/s)
+    # the default threshold 30 warns at 15–36 m, less than one 92 m cell, too late to steer on the
+    # grid. UGV encounters use 300 (150–360 m, 2–4 cells); see docs/performance.md for both.
+    threat = threat or ThreatParams(sensing_range_m=2000.0 if air else 400.0, cid_threshold=30.0 if air else 300.0)
     sc = _scenario(f"{kind}-{index}", profile, tick_s=tick_s, max_time_s=3.0 * t_end + 60.0, threat=threat,
                    planner=params)
     return ScenarioWorld(scenario=sc, terrain=terrain, profile=profile, start_xy=start, goal_xy=goal,
