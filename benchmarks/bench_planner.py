@@ -258,8 +258,11 @@ def full_tile(seeds_n: int):
                 rss_final_mb=rss(), graph_mb=graph_mb, traced_peak_mb=traced_peak / 2 ** 20, cells=len(ref.cells))
 
 
-def compile_cost():
-    """First and second plan in a fresh process (numba cache on disk as it is after any run)."""
+def compile_cost(cold: bool = False):
+    """First and second build + plan in a fresh process. ``cold``: with an empty numba cache
+    directory (what a fresh clone pays once); otherwise the on-disk cache of earlier runs."""
+    import os
+    import tempfile
     code = (
         "import time,numpy as np\n"
         "t0=time.perf_counter()\n"
@@ -270,14 +273,22 @@ def compile_cost():
         "imp=time.perf_counter()-t0\n"
         "z=np.add.outer(np.arange(100.),np.arange(100.)).astype(np.float32)\n"
         "t=Terrain(elevation_m=z,resolution_m=90.,x_min_m=0,y_max_m=9000,frame=LocalFrame(origin_lat_deg=50,origin_lon_deg=8))\n"
-        "p=build_problem(t,load_vehicle('ugv'),(45,8955),(8955,45))\n"
+        "ugv=load_vehicle('ugv')\n"
         "out=[]\n"
-        "for pl in ('gdgaco','gdgaco','astar','astar'):\n"
-        "    t0=time.perf_counter(); plan(p,planner=pl,seed=0); out.append(time.perf_counter()-t0)\n"
+        "for k in range(2):\n"
+        "    t0=time.perf_counter(); p=build_problem(t,ugv,(45,8955),(8955,45)); b=time.perf_counter()-t0\n"
+        "    t0=time.perf_counter(); plan(p,seed=0); g=time.perf_counter()-t0\n"
+        "    t0=time.perf_counter(); plan(p,planner='astar'); a=time.perf_counter()-t0\n"
+        "    out += [b, g, a]\n"
         "print(imp,*out)\n")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
-    imp, g1, g2, a1, a2 = map(float, res.stdout.split())
-    return dict(import_s=imp, gdgaco_first_s=g1, gdgaco_second_s=g2, astar_first_s=a1, astar_second_s=a2)
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as tmp:
+        if cold:
+            env["NUMBA_CACHE_DIR"] = tmp
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True,
+                             env=env)
+    v = list(map(float, res.stdout.split()))
+    return dict(import_s=v[0], first=v[1:4], second=v[4:7])
 
 
 def main() -> int:
@@ -316,10 +327,12 @@ def main() -> int:
           f"{f['rss_planned_mb']:.0f} MB, after scipy's CSR copy {f['rss_final_mb']:.0f} MB; "
           f"graph arrays {f['graph_mb']:.0f} MB; peak of the planner's own allocations (tracemalloc, "
           f"build_problem + first plan) {f['traced_peak_mb']:.0f} MB")
-    print("\nfirst plan in a fresh process (numba cache=True, cache present):")
-    c = compile_info
-    print(f"  import {c['import_s']:.2f} s; gdgaco first {c['gdgaco_first_s']:.3f} s, then {c['gdgaco_second_s']:.4f} s;"
-          f" astar first {c['astar_first_s']:.3f} s, then {c['astar_second_s']:.4f} s")
+    print("\nfirst build + plan (100x100) in a fresh process: build_problem, gdgaco, astar (s)")
+    for name, c in (("numba cache present", compile_info), ("empty numba cache", compile_cost(cold=True))):
+        extra = sum(c["first"]) - sum(c["second"])
+        print(f"  {name:<20} import {c['import_s']:.2f}; first {c['first'][0]:.3f} {c['first'][1]:.3f} "
+              f"{c['first'][2]:.3f}; second {c['second'][0]:.4f} {c['second'][1]:.4f} {c['second'][2]:.4f}; "
+              f"extra on first use {extra:.2f} s")
     return 0
 
 
