@@ -28,6 +28,7 @@ Native resolution (the default) is the **north-south pixel size in metres** of t
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import logging
 import math
@@ -35,6 +36,7 @@ import os
 import re
 import struct
 import zipfile
+import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -138,6 +140,7 @@ def _gdal_path(path: str) -> str:
         if magic != b"\x1f\x8b":
             raise TerrainFileError(f"{path}: not a gzip file")
         _check_hgt_size(path, isize)
+        _check_stream(path, lambda: gzip.open(path, "rb"))
         # GDAL's SRTMHGT driver identifies tiles by name: /vsigzip/ of a name ending in .hgt.gz is
         # not recognised, so open the gzip stream under the inner name via the SRTMHGT driver.
         return f"/vsigzip/{os.path.abspath(path)}"
@@ -152,7 +155,25 @@ def _gdal_path(path: str) -> str:
     inner = members[0]
     _check_hgt_name(path, os.path.basename(inner.filename))
     _check_hgt_size(f"{path}!{inner.filename}", inner.file_size)
+    _check_stream(path, lambda: _zip_member(path, inner))
     return f"/vsizip/{os.path.abspath(path)}/{inner.filename}"
+
+
+@contextlib.contextmanager
+def _zip_member(path: str, member: zipfile.ZipInfo):
+    with zipfile.ZipFile(path) as zf, zf.open(member) as fh:
+        yield fh
+
+
+def _check_stream(path: str, opener) -> None:
+    """Decompress a whole member once so its CRC is checked: GDAL's /vsizip/ and /vsigzip/ hand
+    out garbage heights from a corrupt deflate stream without an error."""
+    try:
+        with opener() as fh:
+            while fh.read(1 << 22):
+                pass
+    except (OSError, EOFError, zlib.error, zipfile.BadZipFile) as exc:
+        raise TerrainFileError(f"{path}: corrupt compressed data ({_one_line(exc)})") from None
 
 
 def _open_source(path: PathLike) -> _Source:
@@ -197,8 +218,8 @@ def _open_hgt_gz_in_memory(path: str) -> rasterio.io.DatasetReader:
     try:
         with gzip.open(path, "rb") as fh:
             raw = fh.read()
-    except (OSError, EOFError) as exc:
-        raise TerrainFileError(f"{path}: corrupt gzip stream ({exc})") from None
+    except (OSError, EOFError, zlib.error) as exc:
+        raise TerrainFileError(f"{path}: corrupt gzip stream ({_one_line(exc)})") from None
     _check_hgt_size(path, len(raw))
     side = int(round(math.sqrt(len(raw) // 2)))
     m = _HGT_NAME.match(os.path.basename(path))

@@ -352,3 +352,20 @@ def test_load_terrain__srtm1_tile_is_recognised_at_30_m(tmp_path):
     row, col = (11 - float(lat)) * 3600, (float(lon) - 10) * 3600
     assert float(t.elevation_m[10, 10]) == pytest.approx(
         float(z[int(round(row)), int(round(col))]), abs=3.0)
+
+
+def test_load_terrain__corrupt_zip_or_gz_stream_is_an_error_not_garbage(shared_data, tmp_path):
+    src = _tile(shared_data, "N50E008")
+    z = tmp_path / "N50E008.hgt.zip"
+    with zipfile.ZipFile(z, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(src, "N50E008.hgt")
+    data = bytearray(z.read_bytes())
+    data[5000:6000] = b"\x01" * 1000  # inside the deflate stream: GDAL alone would read garbage
+    z.write_bytes(bytes(data))
+    with pytest.raises(TerrainFileError, match=r"N50E008\.hgt\.zip: corrupt compressed data"):
+        load_terrain(z)
+    g = tmp_path / "N50E008.hgt.gz"
+    raw = gzip.compress(src.read_bytes(), compresslevel=1)
+    g.write_bytes(raw[: len(raw) // 2] + raw[-4:])  # truncated stream, trailer still says 2884802 bytes
+    with pytest.raises(TerrainFileError, match=r"N50E008\.hgt\.gz: corrupt compressed data"):
+        load_terrain(g)
