@@ -105,7 +105,7 @@ def _summary(rows):
 
 def _fmt(name, s):
     if "L" not in s:
-        return f"  {name:<22} success {s['success']}, time {s['time_ms']:.1f} ms"
+        return f"  {name:<22} success {s['success']}, time {s['time_ms']:.1f} ms, it {s['it']:.0f}"
     return (f"  {name:<22} L/opt {s['L']:.4f}  E/opt {s['E']:.4f}  cost/opt {s['C']:.4f}  std {s['std_pct']:.2f}%"
             f"  turns {s['turns']:.0f}  time {s['time_ms']:.1f} ms  it {s['it']:.0f}  ok {s['success']}")
 
