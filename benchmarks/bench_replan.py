@@ -10,7 +10,9 @@ graph build and JIT compile apart.
 Terrain: a 200×200 window of SRTM3 N50E008 (../shared/data) at 92.7 m, else the shipped crop
 resampled so that a 200×200 window fits. Vehicles: UGV (8-connected) and copter (5 layers,
 26-connected). Planner parameters: the defaults of config/default.toml and a "fast" setting
-(10 ants, 30 iterations, stall 8) as the example scenarios use.
+(10 ants, 30 iterations, stall 8) as the example scenarios use, and a "replan" setting (10 ants,
+20 iterations, stall 4: the ``[replan] ants/iterations/stall_iterations`` a warm start allows).
+The first plan of every case uses the same parameters as its re-plans.
 
 Run: ``.venv/bin/python benchmarks/bench_replan.py``.
 """
@@ -100,12 +102,13 @@ def main() -> int:
     terrain, name = _window()
     default = load_config().planner
     fast = dataclasses.replace(default, ants=10, iterations=30, stall_iterations=8)
+    replan = dataclasses.replace(default, ants=10, iterations=20, stall_iterations=4)
     print(f"warm-started re-plan, 200x200 window of {name} ({terrain.shape[0]}x{terrain.shape[1]} @ "
           f"{terrain.resolution_m:.1f} m), {N_REPLANS} re-plans per case, commit {commit}")
     print(f"{'params':<8} {'vehicle':<7} {'nodes':>7} {'build_s':>7} {'first_s*':>8} | {'warm p50 ms':>11} "
           f"{'p90':>6} {'ok':>3} | {'cold p50 ms':>11} {'ok':>3}")
     for vehicle in ("ugv", "copter"):
-        for label, params in (("default", default), ("fast", fast)):
+        for label, params in (("default", default), ("fast", fast), ("replan", replan)):
             r = _case(terrain, vehicle, params, label)
             if "error" in r:
                 print(f"{label:<8} {vehicle:<7} {r['error']}")

@@ -146,8 +146,7 @@ class _Loop:
         self.speed_m_s = veh.cruise_speed_m_s
         self.params = self.sc.planner_params
         rp = self.sc.replan
-        self.replan_params = (dataclasses.replace(self.params, iterations=rp.iterations) if rp.iterations
-                              else self.params)
+        self.replan_params = rp.planner_params(self.params)
         self.monitor = ThreatMonitor(self.sc.threat)
         self.trace = RunTrace()
         self.min_sep = {o.id: math.inf for o in world.obstacles}

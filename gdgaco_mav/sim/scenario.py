@@ -40,10 +40,19 @@ class ReplanSettings:
     min_interval_s: float = 2.0  #: no new re-plan sooner than this after the last one
     time_budget_s: float = 1.0  #: planner budget per re-plan (simulated time does not advance)
     iterations: int = 0  #: planner iterations per re-plan (0 = the [planner] setting)
+    ants: int = 0  #: ants per re-plan (0 = the [planner] setting)
+    stall_iterations: int = 0  #: stop a re-plan after this many iterations without gain (0 = [planner])
 
     def __post_init__(self) -> None:
-        if self.min_interval_s < 0 or self.time_budget_s <= 0 or self.iterations < 0:
-            raise ValueError("min_interval_s >= 0, time_budget_s > 0 and iterations >= 0 required")
+        if self.min_interval_s < 0 or self.time_budget_s <= 0 or min(self.iterations, self.ants,
+                                                                     self.stall_iterations) < 0:
+            raise ValueError("min_interval_s >= 0, time_budget_s > 0 and iterations/ants/stall_iterations >= 0 "
+                             "required")
+
+    def planner_params(self, base: PlannerParams) -> PlannerParams:
+        """``base`` with this section's re-plan overrides."""
+        changes = {k: getattr(self, k) for k in ("iterations", "ants", "stall_iterations") if getattr(self, k)}
+        return dataclasses.replace(base, **changes) if changes else base
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
