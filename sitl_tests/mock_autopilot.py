@@ -263,8 +263,10 @@ class MockAutopilot:
         now = self.clock()
         for msg in msgs:
             kind = msg.get_type()
-            if kind == "BAD_DATA" or msg.get_srcSystem() == self.core.system_id:
+            if kind == "BAD_DATA":
                 continue
+            if msg.get_srcSystem() == self.core.system_id and msg.get_srcComponent() in self._codecs:
+                continue  # our own traffic echoed back (a companion on sysid 1 is fine)
             if not self.wire.keep_incoming():
                 continue
             self.received[kind] = self.received.get(kind, 0) + 1
