@@ -49,6 +49,7 @@ import rasterio.fill
 import rasterio.warp
 import rasterio.windows
 from affine import Affine
+from rasterio._err import CPLE_BaseError as RasterioCPLError
 from rasterio.enums import Resampling
 
 from gdgaco_mav.errors import AllVoidError, TerrainBoundsError, TerrainFileError, UsageError
@@ -71,6 +72,8 @@ _WARP_MEM_MB = 32
 #: largest local grid accepted (cells)
 MAX_CELLS = 60_000_000
 _WGS84 = pyproj.CRS.from_epsg(4326)
+#: what rasterio/GDAL raise on unreadable files (CPLE_* errors are not RasterioError subclasses)
+_GDAL_ERRORS: tuple[type[BaseException], ...] = (rasterio.errors.RasterioError, RasterioCPLError)
 _GEOD = pyproj.Geod(ellps="WGS84")
 
 PathLike = str | os.PathLike[str]
@@ -188,7 +191,7 @@ def _open_source(path: PathLike) -> _Source:
         kwargs["driver"] = "SRTMHGT"
     try:
         ds = rasterio.open(gpath, **kwargs)
-    except rasterio.errors.RasterioIOError as exc:
+    except _GDAL_ERRORS as exc:
         if gpath.startswith("/vsigzip/"):
             # Older/newer GDALs differ in recognising SRTM names inside /vsigzip/: decompress to
             # memory instead (a tile is at most 26 MB) under its inner name.
@@ -205,6 +208,9 @@ def _open_source(path: PathLike) -> _Source:
     if t.b != 0 or t.d != 0:
         ds.close()
         raise TerrainFileError(f"{p}: rotated geotransforms are not supported")
+    if t.a <= 0 or t.e >= 0:
+        ds.close()
+        raise TerrainFileError(f"{p}: only north-up rasters are supported (pixel size {t.a:g}, {t.e:g})")
     nodata = ds.nodata
     if nodata is None and _hgt_kind(os.path.basename(p)):
         nodata = float(SRTM_VOID)
@@ -470,7 +476,7 @@ def _read_group(g: _Group, row0: int, row1: int, col0: int, col1: int
         win = rasterio.windows.Window(c0 - ocol, r0 - orow, c1 - c0, r1 - r0)
         try:
             data = src.ds.read(1, window=win, out_dtype=np.float32)
-        except rasterio.errors.RasterioIOError as exc:
+        except _GDAL_ERRORS as exc:
             raise TerrainFileError(f"{src.path}: cannot read pixels ({_one_line(exc)})") from None
         if np.issubdtype(np.dtype(src.ds.dtypes[0]), np.floating):
             bad = ~np.isfinite(data)

@@ -369,3 +369,10 @@ def test_load_terrain__corrupt_zip_or_gz_stream_is_an_error_not_garbage(shared_d
     g.write_bytes(raw[: len(raw) // 2] + raw[-4:])  # truncated stream, trailer still says 2884802 bytes
     with pytest.raises(TerrainFileError, match=r"N50E008\.hgt\.gz: corrupt compressed data"):
         load_terrain(g)
+
+
+def test_load_terrain__south_up_raster_is_refused(tmp_path):
+    p = write_geotiff(tmp_path / "southup.tif", np.ones((20, 20), np.float32), crs="EPSG:4326",
+                      transform=Affine(0.01, 0, 8.0, 0, 0.01, 50.0))
+    with pytest.raises(TerrainFileError, match=r"southup\.tif: only north-up"):
+        load_terrain(p)
