@@ -224,6 +224,7 @@ class MissionTransferClient:
         self._copies = 0  # upload: times item _highest was sent; download: times the request was sent
         self._sent_at: float | None = None  # first send of the newest item/request (RTT sample)
         self._last_item_seq = -1  # seq of the last item we sent
+        self._ignored_error: MissionResult | None = None  # an ERROR ack taken for stale
         self._last_sent: Any = None
         self._current_target = -1
         self.deadline_s = math.inf
@@ -341,7 +342,10 @@ class MissionTransferClient:
             return []
         self._tries += 1
         if self._tries > self.retries:
-            self._finish(MissionResult.TIMEOUT, f"no answer after {self.retries} retries ({self.step.value})")
+            if self._ignored_error is not None:  # it was not stale after all
+                self._finish(self._ignored_error, f"and no answer after {self.retries} retries ({self.step.value})")
+            else:
+                self._finish(MissionResult.TIMEOUT, f"no answer after {self.retries} retries ({self.step.value})")
             return []
         self._resends += 1
         if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS):
@@ -470,6 +474,12 @@ class MissionTransferClient:
             # ArduPilot answers a re-sent final item with ERROR ("not receiving"): it had finished
             self._finish(MissionResult.ACCEPTED, "final ACK lost", ack_lost=True)
             return []
+        if result is MissionResult.ERROR and self.step is Step.WAIT_FIRST_REQUEST:
+            # most likely ArduPilot's answer to a late duplicate of the previous upload's final
+            # item; a real refusal repeats, and is reported if the vehicle never asks for an item
+            log.debug("MISSION_ACK(ERROR) before the first request: taken for stale")
+            self._ignored_error = result
+            return []
         self._finish(result, f"at item {max(self._highest, self._first)}" if self._highest >= self._first else "")
         return []
 
@@ -509,6 +519,12 @@ class MissionTransferClient:
         result = MissionResult.from_wire(msg.type)
         if result.ok or result is MissionResult.INVALID_SEQUENCE:
             return []  # stale ack of an earlier transfer / reply to a duplicate request
+        if result is MissionResult.ERROR:
+            # ArduPilot's answer to a late duplicate of an upload's final item ("not receiving")
+            # can arrive here; a download that really fails stops answering and times out
+            log.debug("MISSION_ACK(ERROR) during download: taken for stale")
+            self._ignored_error = result
+            return []
         self._finish(result, f"after {len(self._received)} of {self._count} items")
         return []
 

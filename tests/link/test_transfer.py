@@ -286,11 +286,38 @@ def test_download__empty_mission_is_acked(client, wire):
     assert client.outcome.items == ()
 
 
-def test_download__error_ack_ends_it(client, wire):
+def test_download__denied_ack_ends_it(client, wire):
     client.start_download(0.0)
     client.on_message(0.01, wire.to_gcs(mavlink.MAVLink_mission_count_message(255, 190, 3, 0)))
-    client.on_message(0.02, ack(wire, mavlink.MAV_MISSION_ERROR))
-    assert client.result is MissionResult.ERROR and client.outcome.items == ()
+    client.on_message(0.02, ack(wire, mavlink.MAV_MISSION_DENIED))
+    assert client.result is MissionResult.DENIED and client.outcome.items == ()
+
+
+def test_download__stale_error_ack_of_a_duplicate_final_item_is_not_fatal(client, wire):
+    items = waypoints(2)
+    client.start_download(0.0)
+    client.on_message(0.01, wire.to_gcs(mavlink.MAVLink_mission_count_message(255, 190, 2, 0)))
+    assert client.on_message(0.02, ack(wire, mavlink.MAV_MISSION_ERROR)) == []
+    client.on_message(0.03, readback(wire, items[0]))
+    client.on_message(0.04, readback(wire, items[1]))
+    assert client.result is MissionResult.ACCEPTED
+
+
+def test_download__error_then_silence_reports_the_error(client, wire):
+    client.start_download(0.0)
+    client.on_message(0.01, ack(wire, mavlink.MAV_MISSION_ERROR))
+    while not client.finished:
+        client.on_tick(client.deadline_s)
+    assert client.result is MissionResult.ERROR
+
+
+def test_upload__stale_error_ack_before_the_first_request_is_not_fatal(client, wire):
+    client.start_upload(0.0, waypoints(2))
+    assert client.on_message(0.001, ack(wire, mavlink.MAV_MISSION_ERROR)) == []
+    client.on_message(0.01, request(wire, 0))
+    client.on_message(0.02, request(wire, 1))
+    client.on_message(0.03, ack(wire, 0))
+    assert client.result is MissionResult.ACCEPTED
 
 
 def test_download__stale_count_while_receiving_items_is_ignored(client, wire):
