@@ -62,8 +62,9 @@ def hillshade(elevation_m: np.ndarray, resolution_m: float, *, azimuth_deg: floa
 
 
 def plot_terrain(terrain: Any, blocked: np.ndarray | None, out: str | os.PathLike[str], *,
-                 title: str = "", blocked_label: str = "non-traversable") -> Path:
-    """Hillshaded elevation with ``blocked`` cells overlaid in red; axes in local metres."""
+                 title: str = "", blocked_label: str = "non-traversable", show_voids: bool = True) -> Path:
+    """Hillshaded elevation with ``blocked`` cells overlaid in red (and filled voids outlined in
+    cyan when ``show_voids``); axes in local metres."""
     plt = _pyplot()
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
@@ -80,6 +81,13 @@ def plot_terrain(terrain: Any, blocked: np.ndarray | None, out: str | os.PathLik
         ax.imshow(np.where(blocked, 1.0, np.nan), cmap=ListedColormap(["red"]), extent=extent,
                   origin="upper", alpha=0.6, interpolation="nearest", vmin=0, vmax=1)
         handles.append(Patch(color="red", alpha=0.6, label=f"{blocked_label} ({blocked.mean():.1%})"))
+    vm = getattr(terrain, "void_mask", None)
+    if show_voids and vm is not None and vm.any():
+        ny, nx = vm.shape
+        xc = x0 + (np.arange(nx) + 0.5) * terrain.resolution_m  # contour at cell centres
+        yc = y1 - (np.arange(ny) + 0.5) * terrain.resolution_m
+        ax.contour(xc, yc, vm.astype(float), levels=[0.5], colors="cyan", linewidths=0.8)
+        handles.append(Patch(facecolor="none", edgecolor="cyan", label=f"filled voids ({int(vm.sum())} cells)"))
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize=8)
     fig.colorbar(im, ax=ax, label="elevation (m AMSL)", shrink=0.85)
