@@ -261,3 +261,36 @@ def test_nack_fault__item_k_is_refused_once_then_accepted():
     items = route(3)
     assert g.upload(items) == A.MAV_MISSION_ERROR
     assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+
+
+def test_ugv__drives_the_mission_on_the_terrain_with_the_ground_energy_model(sample_dir):
+    from gdgaco_mav.geo.dem import load_terrain
+    from gdgaco_mav.energy.models import ground_power_w
+    from sitl_tests.mock_vehicle import terrain_ground
+
+    terrain = load_terrain(sample_dir / "taunus_srtm3_N50E008_crop.tif")
+    profile = load_vehicle("ugv")
+    core = build_core(profile=profile, frame=terrain.frame, home_xy=(0.0, 0.0),
+                      ground_height=terrain_ground(terrain), ekf_delay_s=0.5, speedup=10.0)
+    g = FakeClockGcs(core)
+    g.advance(0.6)
+    lat0, lon0, _ = (float(v) for v in terrain.frame.to_geodetic(0.0, 0.0))
+    items = route(2, lat0=lat0, lon0=lon0, step_deg=0.0002, alt_m=0.0)
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+    assert g.command(22, 0, 0, 0, 0, 0, 0, 10).result == 3  # a rover does not take off
+    assert g.command(400, 1).result == 0
+    assert g.command(176, 1, 10).result == 0  # Rover AUTO
+    v = core.vehicle
+    agl, power = [], []
+    while v.mission_state != MISSION_STATE_COMPLETE and g.now_s < 60:
+        g.advance(0.5)
+        agl.append(v.agl_m)
+        if v.speed_m_s > 0.5:
+            grade = math.atan2(v.vz_m_s, v.speed_m_s)
+            power.append((v.power_w, float(ground_power_w(v.speed_m_s, grade, mass_kg=50.0,
+                                                          params=profile.ground_energy))))
+    assert v.mission_state == MISSION_STATE_COMPLETE
+    assert [m.seq for _, m in g.out if m.get_type() == "MISSION_ITEM_REACHED"] == [1, 2]
+    assert max(abs(a) for a in agl) < 1e-6  # on the ground all the way
+    assert power and all(abs(p - q) / q < 0.35 for p, q in power)  # eq. 5 (plus the m·a term)
+    assert v.mode == "HOLD" and v.battery_remaining < 1.0
