@@ -45,6 +45,9 @@ missions: $(STAMP)
 	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/urban/tud-dsm-5m.tif --start 51.991717,4.367881 --goal 52.005017,4.390014 \
 	  --vehicle ugv --margin 5000 --out missions/urban_delft_ugv.waypoints --report missions/urban_delft_ugv.json \
 	  --plot missions/urban_delft_ugv.png
+	$(BIN)/gdgaco-mav plan --dem gdgaco_mav/data/taunus_srtm3_N50E008_crop.tif --start 50.10,8.50 --goal 50.06,8.60 \
+	  --vehicle ugv --obstacles missions/obstacles_taunus.toml --out missions/ugv_taunus_obstacles.waypoints \
+	  --report missions/ugv_taunus_obstacles.json --plot missions/ugv_taunus_obstacles.png
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

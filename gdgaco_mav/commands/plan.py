@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import sys
@@ -17,6 +18,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 
 def _latlon(text: str) -> tuple[float, float]:
@@ -197,6 +200,12 @@ def run(args: argparse.Namespace) -> int:
 
     route = path_to_waypoints(result.xyz_m, terrain=terrain, profile=profile, obstacles=obstacles,
                               start_xy=start_xy, goal_xy=goal_xy)
+    if not route.safe:  # never write a mission that fails its own clearance checks
+        raise NoPathError(f"no safe route: the planned path fails between its cells: {route.problems[0]}"
+                          f"{f' (and {len(route.problems) - 1} more)' if len(route.problems) > 1 else ''}",
+                          reason="route_conflict")
+    for problem in route.problems:
+        log.warning("%s", problem)
 
     from gdgaco_mav.mission.build import altitude_in_frame, build_mission, wire_alt_m
     from gdgaco_mav.mission.files import write_mission
@@ -233,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
         "mission_items": len(mission.items),
         "mission_waypoints": [[round(a, 7), round(b, 7), c] for a, b, c in route_waypoints(mission)],
         "route_valid": route.valid,
+        "route_problems": list(route.problems),
         "min_agl_m": round(route.min_agl_m, 2) if profile.is_air else None,
         "max_agl_m": round(route.max_agl_m, 2) if profile.is_air else None,
         "max_slope_deg": round(route.max_slope_deg, 2),
@@ -268,8 +278,8 @@ def run(args: argparse.Namespace) -> int:
 
 # --- the picture --------------------------------------------------------------------------
 def _draw_obstacles(ax, obstacles, route) -> list:
-    """Static shapes as outlines; moving ones at their start (arrow: 60 s of motion) and, dashed,
-    where they are predicted when the vehicle passes closest."""
+    """Static shapes filled; moving ones at their start, their predicted track (dotted) while the
+    vehicle drives the route, and their closest approach to it (dashed, annotated)."""
     import numpy as np
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, Rectangle
@@ -292,20 +302,27 @@ def _draw_obstacles(ax, obstacles, route) -> list:
             n_static += 1
         elif isinstance(ob, MovingObstacle):
             n_moving += 1
+            t_end = float(route.times_s[-1])
+            tt = np.linspace(0.0, t_end, 400)
+            vx = np.interp(tt, route.times_s, route.xyz_m[:, 0])
+            vy = np.interp(tt, route.times_s, route.xyz_m[:, 1])
+            px, py, _ = ob.position_at(tt)
+            k = int(np.argmin(np.hypot(px - vx, py - vy)))
+            ax.plot(px, py, ":", color="magenta", linewidth=1.0)  # its predicted track during the route
+            ax.plot(ob.x_m, ob.y_m, "o", markerfacecolor="none", markeredgecolor="magenta", markersize=8)
             ax.add_patch(Circle((ob.x_m, ob.y_m), ob.radius_m, fill=False, edgecolor="magenta", linewidth=1.2))
-            ax.annotate("", xy=(ob.x_m + 60 * ob.vx_m_s, ob.y_m + 60 * ob.vy_m_s), xytext=(ob.x_m, ob.y_m),
-                        arrowprops=dict(arrowstyle="->", color="magenta"))
-            t = route.times_s
-            px, py, _ = ob.position_at(t)
-            k = int(np.argmin(np.hypot(px - route.xyz_m[:, 0], py - route.xyz_m[:, 1])))
-            ax.add_patch(Circle((float(px[k]), float(py[k])), ob.radius_m, fill=False, edgecolor="magenta",
-                                linestyle="--", linewidth=1.0))
+            ax.plot(px[k], py[k], "o", markerfacecolor="none", markeredgecolor="magenta", markersize=8,
+                    linestyle="")
+            ax.plot([px[k], vx[k]], [py[k], vy[k]], "--", color="magenta", linewidth=1.0)
+            ax.annotate(f"{ob.id or 'moving'}: closest {np.hypot(px[k] - vx[k], py[k] - vy[k]) - ob.radius_m:.0f} m "
+                        f"at t={tt[k]:.0f} s", (px[k], py[k]), textcoords="offset points", xytext=(6, -10),
+                        fontsize=7, color="magenta")
     if n_static:
         handles.append(Line2D([], [], marker="s", linestyle="", markerfacecolor=(0.2, 0.2, 0.2, 0.35),
                               markeredgecolor="black", label=f"obstacles ({n_static})"))
     if n_moving:
         handles.append(Line2D([], [], marker="o", linestyle="", markerfacecolor="none", markeredgecolor="magenta",
-                              label=f"moving ({n_moving}): start, predicted"))
+                              label=f"moving ({n_moving}): start, track, closest approach"))
     return handles
 
 

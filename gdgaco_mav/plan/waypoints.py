@@ -20,7 +20,9 @@
    somewhere drops under ``air.min_agl_m`` are raised until it no longer does (raising only
    adds clearance to the neighbouring segments, so this converges);
 4. **re-checks every final segment** (obstacles included, after the altitude changes); a
-   shortcut that fails is replaced by the planner's own vertices between its ends.
+   shortcut that fails is replaced by the planner's own vertices between its ends, and so is
+   the last shortcut before a planner edge that now meets a moving obstacle (the shortcut made
+   the vehicle arrive earlier than planned).
 
 The planner's own edges (consecutive path vertices) are accepted as they are; what they do is
 in the reported figures (``min_clearance_m``, ``min_agl_m``), never hidden.
@@ -65,6 +67,8 @@ class WaypointRoute:
     max_slope_deg: float  #: steepest slope along the segments (between samples)
     turns: int  #: interior waypoints where the heading changes
     valid: bool  #: every segment clears obstacles, (UGV) the slope band, (copter) min_agl_m
+    problems: tuple[str, ...] = ()  #: one line per failed check (empty when ``valid``)
+    safe: bool = True  #: obstacle clearance and (copter) terrain clearance hold on every segment
 
     @property
     def n_waypoints(self) -> int:
@@ -127,7 +131,8 @@ class _Checker:
         if self.moving:
             t = self.start_time_s + t0_s + duration * s
             for ob in self.moving:
-                clearance = min(clearance, float(np.min(ob.signed_distance_at(t, x, y, z))))
+                clearance = min(clearance, float(np.min(ob.signed_distance_at(t, x, y, z))),
+                                self._closest_approach(ob, x, y, z, s, t))
         agl = z - ground
         slope = float(np.degrees(np.arctan(np.max(np.abs(dh)) / ds))) if ds > 0 and n > 1 else 0.0
         cells_ok = True
@@ -157,6 +162,23 @@ class _Checker:
         e = ground_edge_energy_j(pieces, np.arctan2(dh, ds), speed_m_s=veh.cruise_speed_m_s, mass_kg=veh.mass_kg,
                                  params=self.profile.ground_energy)
         return float(np.sum(pieces)), float(np.sum(e))
+
+    @staticmethod
+    def _closest_approach(ob: MovingObstacle, x: np.ndarray, y: np.ndarray, z: np.ndarray, s: np.ndarray,
+                          t: np.ndarray) -> float:
+        """Signed distance at the moment of closest approach between the samples: vehicle and
+        obstacle both move linearly along the segment, so the least centre distance (horizontal
+        for columns and cylinders, 3-D for spheres) is at an analytic fraction s*."""
+        ox, oy, oz = ob.position_at(t[[0, -1]])
+        r0 = np.array([x[0] - ox[0], y[0] - oy[0], z[0] - oz[0]])
+        dr = np.array([x[-1] - ox[1], y[-1] - oy[1], z[-1] - oz[1]]) - r0
+        if ob.height_m is not None:  # vertical extent: the horizontal approach decides
+            r0[2] = dr[2] = 0.0
+        denom = float(dr @ dr)
+        s_star = 0.0 if denom <= 0.0 else min(1.0, max(0.0, -float(r0 @ dr) / denom))
+        ts = t[0] + (t[-1] - t[0]) * s_star
+        xs, ys, zs = (float(np.interp(s_star, s, v)) for v in (x, y, z))
+        return float(ob.signed_distance_at(ts, xs, ys, zs))
 
     def valid(self, seg: _Seg, *, ceiling: bool = True) -> bool:
         """Safety checks of a segment; ``ceiling``: also the copter's ``max_agl_m`` (used to
@@ -294,6 +316,13 @@ def _finalise(keep: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checke
             if b - a > 1 and (seg.clearance_m < chk.sep_m or too_high):  # a shortcut spoilt by the raise
                 bad = n
                 break
+            if seg.clearance_m < chk.sep_m:
+                # a planner edge that now meets a moving obstacle: the shortcuts before it changed
+                # when the vehicle gets there; undo the last of them (restores the planned timing)
+                earlier = [m for m in range(n) if idx[m + 1] - idx[m] > 1]
+                if earlier:
+                    bad = earlier[-1]
+                    break
         if bad is None:
             pts[:, 2] = z
             return idx
@@ -311,9 +340,19 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, p
     length = energy = 0.0
     clearance = math.inf
     agl_min, agl_max, slope_max = math.inf, -math.inf, 0.0
-    valid = True
+    valid = safe = True
+    problems: list[str] = []
     for a, b in zip(range(len(idx) - 1), range(1, len(idx))):
         seg = chk.segment(xyz[a], xyz[b], times[-1])
+        where = f"segment {a + 1} (waypoint {a + 1} to {b + 1}, t={times[-1]:.0f} s)"
+        if seg.clearance_m < chk.sep_m:
+            problems.append(f"{where}: obstacle clearance {seg.clearance_m:.1f} m < {chk.sep_m:.1f} m")
+            safe = False
+        if profile.is_air and seg.agl_min_m < profile.air.min_agl_m - 1e-6:
+            problems.append(f"{where}: {seg.agl_min_m:.1f} m above terrain < {profile.air.min_agl_m:g} m")
+            safe = False
+        if not profile.is_air and not (seg.cells_ok and seg.slope_max_deg <= veh.max_slope_deg + 1e-9):
+            problems.append(f"{where}: outside the slope band (steepest {seg.slope_max_deg:.1f} deg)")
         times.append(times[-1] + seg.duration_s)
         clearance = min(clearance, seg.clearance_m)
         agl_min, agl_max = min(agl_min, seg.agl_min_m), max(agl_max, seg.agl_max_m)
@@ -335,4 +374,5 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, p
                          length_m=length, energy_j=energy, min_clearance_m=clearance,
                          min_agl_m=float(agl_min) if math.isfinite(agl_min) else 0.0,
                          max_agl_m=float(agl_max) if math.isfinite(agl_max) else 0.0,
-                         max_slope_deg=slope_max, turns=count_heading_changes(xyz), valid=bool(valid))
+                         max_slope_deg=slope_max, turns=count_heading_changes(xyz), valid=bool(valid),
+                         problems=tuple(problems), safe=bool(safe))

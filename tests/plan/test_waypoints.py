@@ -227,3 +227,24 @@ def test_on_planned_paths_every_segment_is_valid_and_never_costs_more(hills_terr
         assert route.min_clearance_m >= sep - 1e-6
         checked += 1
     assert checked >= 4
+
+
+def test_fast_crossing_between_samples_is_caught_by_closest_approach(terrain_of, ugv):
+    t = terrain_of(np.full((20, 20), 50.0), res=100.0)  # samples every 50 m, i.e. every 33 s
+    path = _cells_path(t, [(10, c) for c in range(2, 18)])
+    y_route = float(path[0, 1])
+    x_mid = float(path[len(path) // 2, 0]) + 25.0  # halfway between two samples
+    t_mid = (x_mid - path[0, 0]) / ugv.vehicle.cruise_speed_m_s
+    # a 3 m wide car doing 20 m/s across the route: it spends only 0.3 s on it
+    car = MovingObstacle(id="car", x_m=x_mid, y_m=y_route - 20.0 * t_mid, z_m=0.0, vx_m_s=0.0, vy_m_s=20.0,
+                         radius_m=3.0, height_m=math.inf)
+    route = path_to_waypoints(path, terrain=t, profile=ugv, obstacles=[car])
+    assert not route.safe and not route.valid
+    assert route.min_clearance_m < 0.0
+    assert "obstacle clearance" in route.problems[0]
+
+
+def test_clear_route_has_no_problems(terrain_of, ugv):
+    t = terrain_of(np.full((20, 20), 50.0))
+    route = path_to_waypoints(_cells_path(t, [(5, c) for c in range(2, 12)]), terrain=t, profile=ugv)
+    assert route.safe and route.valid and route.problems == ()
