@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gdgaco_mav.config import ThreatParams
-from gdgaco_mav.world.encounter import Approach, collision_distance_index, in_collision_cone, route_approach
+from gdgaco_mav.world.encounter import (Approach, closest_approach, collision_distance_index, in_collision_cone,
+                                        route_approach)
 from gdgaco_mav.world.obstacles import MovingObstacle
 
 log = logging.getLogger(__name__)
@@ -54,6 +55,7 @@ class Assessment:
     cid: float  #: eq. 12 (inf for an obstacle at rest)
     in_cone: bool  #: relative velocity inside the collision cone of the safety circle
     approach: Approach | None  #: closest approach to the remaining route (None when not sensed)
+    vehicle_approach: Approach | None  #: closest approach to the vehicle on its current velocity
     safety_radius_m: float
     miss_m: float  #: closest predicted centre distance to the route (horizontal for columns)
     route_conflict: bool
@@ -82,7 +84,8 @@ def assess(ob: MovingObstacle, now_s: float, vehicle_xyz: np.ndarray, vehicle_v:
     safety = ob.radius_m + vehicle_radius_m + clearance_m
     if distance > params.sensing_range_m:
         return Assessment(obstacle_id=ob.id, t_s=now_s, distance_m=distance, cid=math.inf, in_cone=False,
-                          approach=None, safety_radius_m=safety, miss_m=math.inf, route_conflict=False, raw_level=ThreatLevel.NONE)
+                          approach=None, vehicle_approach=None, safety_radius_m=safety, miss_m=math.inf,
+                          route_conflict=False, raw_level=ThreatLevel.NONE)
     v_o = np.array([ob.vx_m_s, ob.vy_m_s, ob.vz_m_s])
     horizontal_speed = math.hypot(ob.vx_m_s, ob.vy_m_s)
     cid = collision_distance_index(distance, horizontal_speed if column else ob.speed_m_s, params.dt_s)
@@ -90,6 +93,7 @@ def assess(ob: MovingObstacle, now_s: float, vehicle_xyz: np.ndarray, vehicle_v:
     k = 2 if column else 3
     cone = bool(in_collision_cone(p_v[:k], v_v[:k], p_o[:k], v_o[:k], safety))
     appr = route_approach(route_xyz_m, route_t_s, p_o, v_o, now_s, horizontal_only=column)
+    vappr = closest_approach(p_v, v_v, p_o, v_o, t0_s=now_s, horizontal_only=column)
     if column:
         miss = appr.horizontal_m
         conflict = miss < safety
@@ -104,6 +108,7 @@ def assess(ob: MovingObstacle, now_s: float, vehicle_xyz: np.ndarray, vehicle_v:
     else:
         raw = ThreatLevel.NONE
     return Assessment(obstacle_id=ob.id, t_s=now_s, distance_m=distance, cid=cid, in_cone=cone, approach=appr,
+                      vehicle_approach=vappr,
                       safety_radius_m=safety, miss_m=miss, route_conflict=bool(conflict), raw_level=raw)
 
 

@@ -56,6 +56,7 @@ def test_assess__head_on_conflict_at_the_meeting_time():
     a = run(ob(280, 0, -10, 0))
     assert a.approach.t_s == pytest.approx(280 / 20) and a.miss_m == pytest.approx(0.0, abs=1e-9)
     assert a.in_cone and a.safety_radius_m == pytest.approx(7.5)
+    assert a.vehicle_approach.t_s == pytest.approx(14.0) and a.vehicle_approach.horizontal_m == pytest.approx(0.0)
 
 
 def test_monitor__rises_at_once_falls_after_hold_and_acts_only_on_current_conflict():
