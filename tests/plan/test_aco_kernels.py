@@ -170,7 +170,7 @@ def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_m
 def test_one_iteration__matches_the_slow_reference(hills_terrain, xy_of, ugv, mode, alpha, beta):
     t = hills_terrain(9, seed=11, amp_m=30.0)
     obstacles = [Cylinder(x_m=140.0, y_m=130.0, radius_m=15.0),
-                 MovingObstacle(id="m", x_m=60.0, y_m=200.0, z_m=100.0, vx_m_s=1.0, vy_m_s=-1.0, radius_m=10.0,
+                 MovingObstacle(id="m", x_m=45.0, y_m=225.0, z_m=100.0, vx_m_s=0.3, vy_m_s=-0.3, radius_m=20.0,
                                 height_m=200.0)]
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 8, 7), obstacles=obstacles)
     h = p.cost_to_go()
