@@ -533,8 +533,10 @@ def read_mosaic(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence[
     """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
-    sources = [_open_source(p) for p in paths]
+    sources: list[_Source] = []
     try:
+        for p in paths:
+            sources.append(_open_source(p))
         groups = _groups(sources)
         if len(groups) != 1:
             raise UsageError("read_mosaic: the files do not share one pixel grid (CRS, pixel size, alignment)")
