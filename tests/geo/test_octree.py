@@ -158,3 +158,21 @@ def test_insert_leaves__marks_exactly_those_and_prunes():
     assert tree.cubes_per_level() == [1, 1, 0, 0]
     assert tree.occupied(np.array([0.5, 1.5, 2.5, 7.5]), np.array([0.5, 1.5, 0.5, 7.5]),
                          np.array([0.5, 1.5, 0.5, 7.5])).tolist() == [True, True, False, True]
+
+
+def test_insert_sdf__world_obstacles_equal_their_dense_reference():
+    """The world layer's obstacles plug in through their ``signed_distance`` (geo never imports world)."""
+    from gdgaco_mav.world.obstacles import Box, Cylinder, Polygon
+
+    obstacles = [
+        Cylinder(x_m=130.0, y_m=-20.0, radius_m=9.0, z_min_m=10.0, z_max_m=60.0),
+        Box(x_min_m=105.0, y_min_m=-45.0, x_max_m=121.0, y_max_m=-30.0, z_min_m=30.0, z_max_m=70.0),
+        Polygon(vertices_m=((140.0, 0.0), (160.0, 5.0), (150.0, 12.0)), z_min_m=20.0, z_max_m=40.0),
+    ]
+    tree = Octree(origin_xyz_m=ORIGIN, resolution_m=RES, depth=DEPTH)
+    for ob in obstacles:
+        tree.insert_sdf(ob.signed_distance)
+    ref, border = _dense_reference(tree, [ob.signed_distance for ob in obstacles], 0.0)
+    x, y, z = _leaf_centres(tree)
+    got = tree.occupied(x, y, z)
+    assert ref.sum() > 1000 and np.array_equal(got[~border], ref[~border])
