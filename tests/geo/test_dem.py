@@ -376,3 +376,27 @@ def test_load_terrain__south_up_raster_is_refused(tmp_path):
                       transform=Affine(0.01, 0, 8.0, 0, 0.01, 50.0))
     with pytest.raises(TerrainFileError, match=r"southup\.tif: only north-up"):
         load_terrain(p)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=12, deadline=None)
+@given(w=st.floats(8.451, 8.60), s=st.floats(50.035, 50.19), dw=st.floats(0.01, 0.04), ds=st.floats(0.01, 0.04),
+       res=st.sampled_from([None, 50.0, 140.0]))
+def test_load_terrain__any_bounds_inside_the_sample_give_a_full_grid_within_the_source_range(
+        sample_dir, w, s, dw, ds, res):
+    sample = sample_dir / SAMPLE
+    with rasterio.open(sample) as src:
+        raw = src.read(1)
+    valid = raw[raw != -32768]
+    t = load_terrain(sample, bounds_wgs84=(w, s, w + dw, s + ds), resolution_m=res)
+    assert np.isfinite(t.elevation_m).all()
+    assert valid.min() - 1e-3 <= t.elevation_m.min() and t.elevation_m.max() <= valid.max() + 1e-3
+    bw, bs, be, bn = t.bounds_wgs84
+    assert w - 1e-6 <= bw and bs >= s - 1e-6 and be <= w + dw + 1e-6 and bn <= s + ds + 1e-6  # inside the request
+    # and it fills the request to within one cell
+    x0, y0, _ = t.frame.to_local(s, w)
+    x1, y1, _ = t.frame.to_local(s + ds, w + dw)
+    assert (x1 - x0) - t.shape[1] * t.resolution_m < 2.5 * t.resolution_m + 30
