@@ -167,6 +167,7 @@ class PlannerParams:
     tau_max: float = 20.0  #: upper pheromone bound (default mode only)
     elite_weight: float = 1.0  #: deposit weight of the best-so-far ant (default mode only)
     heuristic: Literal["cost_to_go", "distance"] = "cost_to_go"  #: eta of eq. 22 in default mode
+    local_search: bool = True  #: repair the iteration-best ant around moving obstacles (default mode)
 
     def __post_init__(self) -> None:
         _check(self.mode in ("default", "paper"), "mode: expected 'default' or 'paper'")

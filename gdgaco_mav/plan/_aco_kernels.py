@@ -292,3 +292,95 @@ def materialise(tau, last, it, decay, tau_min, out):
             v = tau[i, d] * f
             out[i, d] = v if v > tau_min else tau_min
         last[i] = it
+
+
+@njit(cache=True)
+def tail_repair(nbr, cost, length, h, trail, m, goal, mov, sep_m, speed_m_s, t0_s, nx, n_layers, x_min, y_max,
+                res, node_z, stamp, stamp_id, out):
+    """Local search on one ant's path (``trail[:m]``, start to goal) around moving obstacles.
+
+    For each k, keep the path up to node k and complete it by a time-aware greedy descent of the
+    cost-to-go (at each node the unvisited neighbour j with least ``c_ij + h_j`` that no moving
+    obstacle occupies at the arrival time). Writes the cheapest valid result into ``out`` and
+    returns ``(length, cost)`` (length 0 when nothing beats the input). A tail that meets no
+    obstacle costs exactly ``h``, and no later k can then do better (``h`` is a cost-to-go), so
+    the scan stops there.
+    """
+    deg = nbr.shape[1]
+    max_nodes = out.shape[0]
+    pre_c = 0.0
+    pre_l = 0.0
+    total_in = 0.0
+    for s in range(m - 1):
+        i = trail[s]
+        for d in range(deg):
+            if nbr[i, d] == trail[s + 1]:
+                total_in += cost[i, d]
+                break
+    best_total = total_in * (1.0 - 1e-12)
+    best_len = 0
+    work = np.empty(max_nodes, dtype=np.int64)
+    sid = stamp_id
+    for k in range(m - 1):
+        if k > 0:
+            i = trail[k - 1]
+            for d in range(deg):
+                if nbr[i, d] == trail[k]:
+                    pre_c += cost[i, d]
+                    pre_l += length[i, d]
+                    break
+        if pre_c + h[trail[k]] >= best_total:
+            continue
+        sid += 1
+        for s in range(k + 1):
+            stamp[trail[s]] = sid
+            work[s] = trail[s]
+        cur = trail[k]
+        c_acc = pre_c
+        l_acc = pre_l
+        n_w = k + 1
+        met = False
+        ok = True
+        while cur != goal:
+            if n_w >= max_nodes or c_acc + h[cur] >= best_total:
+                ok = False
+                break
+            pick = -1
+            best_v = INF
+            best_plain = INF
+            for d in range(deg):
+                j = nbr[cur, d]
+                if j < 0:
+                    continue
+                v = cost[cur, d] + h[j]
+                if v < best_plain:
+                    best_plain = v
+                if stamp[j] == sid:
+                    continue
+                if v < best_v:
+                    jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
+                    t = t0_s + (l_acc + length[cur, d]) / speed_m_s
+                    if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
+                        continue
+                    best_v = v
+                    pick = d
+            if pick < 0 or not best_v < INF:
+                ok = False
+                break
+            if best_v > best_plain:
+                met = True
+            j = nbr[cur, pick]
+            c_acc += cost[cur, pick]
+            l_acc += length[cur, pick]
+            stamp[j] = sid
+            work[n_w] = j
+            n_w += 1
+            cur = j
+        if ok and c_acc < best_total:
+            best_total = c_acc
+            best_len = n_w
+            for s in range(n_w):
+                out[s] = work[s]
+        if ok and not met:
+            break
+    return best_len, best_total

@@ -87,6 +87,11 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     e_ref = problem.e_ref_j_m * d_ref
     obs_weight = params.g1 / params.g2 if params.g2 > 0 else 1.0
 
+    local_search = params.local_search and not paper and problem.moving.shape[0] > 0
+    repair_stamp = np.zeros(n if local_search else 1, dtype=np.int32)
+    repair_id = 0
+    repair_out = np.zeros(max_nodes, dtype=np.int64)
+
     best_cost = math.inf
     best_trail = np.zeros(0, dtype=np.int32)
     best_dirs = np.zeros(0, dtype=np.int32)
@@ -106,11 +111,20 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
         if reached.any():
             costs = np.where(reached, ant_cost, np.inf)
             k = int(np.argmin(costs))
-            if costs[k] < best_cost - 1e-12 * max(1.0, abs(best_cost) if math.isfinite(best_cost) else 1.0):
-                best_cost = float(costs[k])
-                m = int(trail_len[k])
-                best_trail = trails[k, :m].copy()
-                best_dirs = trail_dirs[k, :m - 1].copy()
+            m = int(trail_len[k])
+            cand_cost, cand = float(costs[k]), trails[k, :m]
+            if local_search:
+                got, got_cost = ak.tail_repair(
+                    problem.nbr, problem.cost, problem.length_m, h, trails[k], m, problem.goal, problem.moving,
+                    problem.separation_m, problem.speed_m_s, problem.start_time_s, nx, problem.n_layers,
+                    t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m, repair_stamp, repair_id, repair_out)
+                repair_id += m
+                if got > 0 and got_cost < cand_cost:
+                    cand_cost, cand = float(got_cost), repair_out[:got]
+            if cand_cost < best_cost - 1e-12 * max(1.0, abs(best_cost) if math.isfinite(best_cost) else 1.0):
+                best_cost = cand_cost
+                best_trail = cand.astype(np.int32)
+                best_dirs = gk.path_edges(problem.nbr, cand.astype(np.int64)).astype(np.int32)
                 improved = True
         ak.update_pheromone(problem.nbr, problem.cost, problem.length_m, problem.energy_j, h, problem.clearance_m,
                             tau, last, it, decay, tau_min, tau_max, params.rho, params.gain_lambda, params.gain,

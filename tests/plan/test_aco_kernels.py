@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from gdgaco_mav.config import PlannerParams
 from gdgaco_mav.plan import _aco_kernels as ak
-from gdgaco_mav.plan import build_problem
+from gdgaco_mav.plan import build_problem, plan
 from gdgaco_mav.world.obstacles import Cylinder, MovingObstacle
 
 MASK64 = (1 << 64) - 1
@@ -230,3 +231,62 @@ def _draw(state):
         return ak._rand(s)
 
     return one(state)
+
+
+def slow_tail_repair(p, h, trail):
+    """Every prefix of the path completed by the time-aware greedy descent; the cheapest wins."""
+    def edge(i, j):
+        return int(np.flatnonzero(p.nbr[i] == j)[0])
+
+    def blocked(j, t):
+        x, y, z = node_xy(p, j)
+        return min(float(o.signed_distance_at(t, x, y, z)) for o in p.moving_obstacles) < p.separation_m
+
+    best_cost = sum(p.cost[i, edge(i, j)] for i, j in zip(trail[:-1], trail[1:]))
+    best = None
+    for k in range(len(trail) - 1):
+        path = list(trail[:k + 1])
+        c = sum(p.cost[i, edge(i, j)] for i, j in zip(path[:-1], path[1:]))
+        length = sum(float(p.length_m[i, edge(i, j)]) for i, j in zip(path[:-1], path[1:]))
+        ok = True
+        while path[-1] != p.goal:
+            cur = path[-1]
+            options = []
+            for d in range(p.nbr.shape[1]):
+                j = int(p.nbr[cur, d])
+                if j >= 0 and j not in path and not blocked(j, p.start_time_s + (length + float(p.length_m[cur, d])) / p.speed_m_s):
+                    options.append((p.cost[cur, d] + h[j], d, j))
+            if not options or len(path) > 500:
+                ok = False
+                break
+            _v, d, j = min(options)
+            c += p.cost[cur, d]
+            length += float(p.length_m[cur, d])
+            path.append(j)
+        if ok and c < best_cost * (1 - 1e-12):
+            best_cost, best = c, path
+    return best, best_cost
+
+
+def test_tail_repair__finds_the_cheapest_greedy_completion_around_a_moving_obstacle(terrain_of, xy_of, ugv):
+    t = terrain_of(np.zeros((20, 20)), res=10.0)
+    mov = MovingObstacle(id="x", x_m=100.0, y_m=40.0, z_m=0.0, vx_m_s=0.0, vy_m_s=1.0, radius_m=25.0, height_m=10.0)
+    p = build_problem(t, ugv, xy_of(t, 10, 0), xy_of(t, 10, 19), obstacles=[mov])
+    h = p.cost_to_go()
+    # the input: one ant of one iteration, without local search
+    r = plan(p, params=PlannerParams(local_search=False, iterations=1, ants=1), seed=3)
+    assert r.ok
+    trail = np.array([p.node_of(*c) for c in r.cells], dtype=np.int32)
+    out = np.zeros(p.n_nodes, dtype=np.int64)
+    got, got_cost = ak.tail_repair(p.nbr, p.cost, p.length_m, h, trail, len(trail), p.goal, p.moving,
+                                   p.separation_m, p.speed_m_s, p.start_time_s, 20, 1, t.x_min_m, t.y_max_m,
+                                   t.resolution_m, p.node_z_m, np.zeros(p.n_nodes, np.int32), 0, out)
+    ref, ref_cost = slow_tail_repair(p, h, trail.tolist())
+    assert ref is not None  # the single ant's path is far from the best one
+    assert got > 0 and got_cost == pytest.approx(ref_cost, rel=1e-9)
+    assert out[:got].tolist() == ref
+    assert got_cost < r.history[-1][0]
+    steps = [float(p.length_m[i, np.flatnonzero(p.nbr[i] == j)[0]]) for i, j in zip(ref[:-1], ref[1:])]
+    times = p.start_time_s + np.concatenate([[0.0], np.cumsum(steps)]) / p.speed_m_s
+    xyz = p.xyz_of(np.array(ref))
+    assert mov.signed_distance_at(times, xyz[:, 0], xyz[:, 1], xyz[:, 2]).min() >= p.separation_m
