@@ -187,6 +187,38 @@ def air_bench(seeds):
     print(_fmt("gdgaco default", s))
 
 
+def moving_bench(seeds):
+    """A moving obstacle crossing the free optimum where the vehicle will be (flat 200x200)."""
+    from gdgaco_mav.config import PlannerParams, load_vehicle
+    from gdgaco_mav.plan import build_problem, plan
+    from gdgaco_mav.world.obstacles import MovingObstacle
+    ugv = load_vehicle("ugv")
+    t = _load("N52E021.hgt").window(500, 700, 500, 700)
+    xy = lambda r, c: tuple(float(v) for v in t.cell_center_xy(r, c))  # noqa: E731
+    start, goal = xy(100, 5), xy(100, 194)
+    free = plan(build_problem(t, ugv, start, goal), planner="astar")
+    k = len(free.cells) // 2
+    xm, ym, zm = free.xyz_m[k]
+    tm = float(free.times_s[k])
+    print(f"\nmoving obstacle crossing the route (flat N52E021 200x200, free optimum {free.length_m:.0f} m);"
+          f" L/opt against time-aware A*, {len(seeds)} seeds:")
+    variants = {"default": PlannerParams(), "no local search": PlannerParams(local_search=False),
+                "stall 5": PlannerParams(stall_iterations=5), "paper": PlannerParams(mode="paper")}
+    for radius, v in ((300.0, 1.0), (800.0, 1.5), (1500.0, 1.0), (800.0, -1.0)):
+        ob = MovingObstacle(id="x", x_m=xm, y_m=ym - v * tm, z_m=zm, vx_m_s=0.0, vy_m_s=v, radius_m=radius,
+                            height_m=500.0)
+        p = build_problem(t, ugv, start, goal, obstacles=[ob])
+        ref = plan(p, planner="astar")
+        cells = []
+        for name, params in variants.items():
+            rows = _runs(p, params, seeds, ref)
+            s_ = _summary(rows)
+            cells.append(f"{name}: " + (f"{s_['L']:.3f} / {s_['time_ms']:.0f} ms / {s_['it']:.0f} it / {s_['success']}"
+                                        if "L" in s_ else f"ok {s_['success']}"))
+        print(f"  r {radius:.0f} m, v {v:+.1f} m/s: A* {ref.length_m:.0f} m ({1e3 * ref.plan_time_s:.0f} ms, "
+              f"{ref.status.value}); " + "; ".join(cells))
+
+
 def warm_replan_bench():
     """200x200 window: a first plan, then re-plans from cells along it, warm-started."""
     import statistics as st
@@ -309,6 +341,7 @@ def main() -> int:
     if args.quick:
         return 0
     air_bench(seeds)
+    moving_bench(seeds[:10])
     warm_replan_bench()
     print(f"\nfull tile {FULL_TILE} (fresh process, {args.seeds} seeds):")
     res = subprocess.run([sys.executable, __file__, "--full-tile-only", "--seeds", str(args.seeds)],
