@@ -73,12 +73,17 @@ def test_unreachable_goal_exits_3_and_writes_nothing(tmp_path, dem, capsys):
 
 def test_obstacles_are_avoided(tmp_path, dem):
     obstacles = tmp_path / "ob.toml"
-    obstacles.write_text('[[cylinder]]\nid = "mast"\nlat_deg = 50.08\nlon_deg = 8.55\nradius_m = 300.0\n')
-    rep = tmp_path / "r.json"
+    obstacles.write_text('[[cylinder]]\nid = "mast"\nlat_deg = 50.08\nlon_deg = 8.55\nradius_m = 300.0\n'
+                         '[[polygon]]\nid = "pond"\nvertices = [[50.095, 8.58], [50.095, 8.59], [50.09, 8.59]]\n'
+                         '[[moving]]\nid = "tractor"\nlat_deg = 50.05\nlon_deg = 8.57\nheading_deg = 0.0\n'
+                         'speed_m_s = 0.2\nradius_m = 20.0\n')
+    rep, png = tmp_path / "r.json", tmp_path / "r.png"
     assert _plan("--dem", dem, "--start", "50.10,8.50", "--goal", "50.06,8.60", "--planner", "astar",
-                 "--obstacles", obstacles, "--out", tmp_path / "o.plan", "--report", rep, "--quiet") == 0
+                 "--obstacles", obstacles, "--out", tmp_path / "o.plan", "--report", rep, "--plot", png,
+                 "--quiet") == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
     report = json.loads(rep.read_text())
-    assert report["obstacles"] == 1
+    assert report["obstacles"] == 3
     assert report["min_clearance_m"] >= 2.5  # radius + clearance of the UGV
     assert report["n_waypoints"] >= 3
 
@@ -122,6 +127,24 @@ class _nothing:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_missing_dem_is_one_line(tmp_path, capsys):
+    rc = _plan("--dem", tmp_path / "N50E008.hgt", "--start", "50.10,8.50", "--goal", "50.06,8.60",
+               "--out", tmp_path / "m.plan")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "N50E008.hgt" in err[0]
+    assert not (tmp_path / "m.plan").exists()
+
+
+def test_help_lists_the_options(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["plan", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--dem", "--start", "--goal", "--vehicle", "--planner", "--seed", "--config", "--autopilot",
+                "--alt-frame", "--obstacles", "--out", "--report", "--plot", "--quiet"):
+        assert opt in out
 
 
 def test_bad_obstacle_file_names_line_and_key(tmp_path, dem, capsys):
