@@ -71,6 +71,21 @@ def test_unreachable_goal_exits_3_and_writes_nothing(tmp_path, dem, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["walls.toml"]
 
 
+def test_goal_walled_in_exits_3_goal_unreachable(tmp_path, dem, capsys):
+    # four thin no-go boxes around the goal: the goal cell itself is free but cannot be reached
+    walls = tmp_path / "walls.toml"
+    s, n, w, e, t = 50.05, 50.07, 8.585, 8.615, 0.004
+    boxes = [(s, w, s + t, e), (n - t, w, n, e), (s, w, n, w + t * 1.6), (s, e - t * 1.6, n, e)]
+    walls.write_text("".join(f"[[box]]\nsouth_deg = {a}\nwest_deg = {b}\nnorth_deg = {c}\neast_deg = {d}\n"
+                             for a, b, c, d in boxes))
+    rc = _plan("--dem", dem, "--start", "50.10,8.50", "--goal", "50.06,8.60", "--planner", "astar",
+               "--obstacles", walls, "--out", tmp_path / "x.plan")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 3 and len(err) == 1
+    assert "no path" in err[0] and "goal_unreachable" in err[0]
+    assert not (tmp_path / "x.plan").exists()
+
+
 def test_obstacles_are_avoided(tmp_path, dem):
     obstacles = tmp_path / "ob.toml"
     obstacles.write_text('[[cylinder]]\nid = "mast"\nlat_deg = 50.08\nlon_deg = 8.55\nradius_m = 300.0\n'
