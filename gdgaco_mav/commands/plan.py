@@ -157,6 +157,11 @@ def run(args: argparse.Namespace) -> int:
     from gdgaco_mav.errors import NoPathError
     from gdgaco_mav.mission.files import PLAN_EXTENSIONS, WPL_EXTENSIONS
 
+    if args.autopilot == "px4" and args.alt_frame == "terrain":
+        from gdgaco_mav.errors import UsageError
+
+        raise UsageError("--alt-frame terrain: PX4 missions do not accept terrain-relative items "
+                         "(MAV_FRAME_GLOBAL_TERRAIN_ALT); use relative or amsl with --autopilot px4")
     out = _check_output("--out", args.out, PLAN_EXTENSIONS + WPL_EXTENSIONS)
     report_path = _check_output("--report", args.report) if args.report else None
     plot_path = _check_output("--plot", args.plot, (".png",)) if args.plot else None

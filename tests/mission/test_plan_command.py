@@ -44,19 +44,28 @@ def test_ugv_waypoints_file_and_report(tmp_path, dem, capsys):
 def test_copter_plan_file_report_and_picture(tmp_path, dem):
     out, rep, png = tmp_path / "c.plan", tmp_path / "c.json", tmp_path / "c.png"
     rc = _plan("--dem", dem, "--start", "50.20,8.47", "--goal", "50.15,8.60", "--vehicle", "copter",
-               "--planner", "astar", "--autopilot", "px4", "--alt-frame", "terrain", "--out", out,
+               "--planner", "astar", "--autopilot", "ardupilot", "--alt-frame", "terrain", "--out", out,
                "--report", rep, "--plot", png, "--quiet")
     assert rc == 0
     doc = json.loads(out.read_text())
-    assert doc["mission"]["firmwareType"] == 12 and doc["mission"]["vehicleType"] == 2
+    assert doc["mission"]["firmwareType"] == 3 and doc["mission"]["vehicleType"] == 2
     mission = read_mission(out)
-    assert mission.items[0].command == MAV_CMD_NAV_TAKEOFF and mission.items[0].frame == 11
+    assert mission.items[1].command == MAV_CMD_NAV_TAKEOFF and mission.items[1].frame == 11
     report = json.loads(rep.read_text())
     assert report["min_agl_m"] >= 20.0 - 1e-6
     assert report["route_valid"] is True
     assert report["alt_frame"] == "terrain"
     assert all(w[2] >= 40.0 - 0.01 for w in report["waypoints"])  # cruise height above terrain
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_px4_copter_plan_has_no_home_item(tmp_path, dem):
+    out = tmp_path / "px4.plan"
+    assert _plan("--dem", dem, "--start", "50.20,8.47", "--goal", "50.15,8.60", "--vehicle", "copter",
+                 "--planner", "astar", "--autopilot", "px4", "--alt-frame", "amsl", "--out", out, "--quiet") == 0
+    mission = read_mission(out)
+    assert mission.autopilot == "px4" and mission.items[0].command == MAV_CMD_NAV_TAKEOFF
+    assert mission.items[0].frame == 5 and mission.items[0].z > 400.0  # AMSL over the Taunus
 
 
 def test_unreachable_goal_exits_3_and_writes_nothing(tmp_path, dem, capsys):
@@ -110,6 +119,7 @@ def test_obstacles_are_avoided(tmp_path, dem):
     (["--out", "{tmp}/m.kml"], "unknown extension '.kml'"),
     (["--out", "{tmp}/missing/m.plan"], "does not exist"),
     (["--vehicle", "tank"], "unknown vehicle"),
+    (["--autopilot", "px4", "--alt-frame", "terrain"], "PX4 missions do not accept terrain-relative"),
 ])
 def test_bad_input_is_one_line_and_non_zero(tmp_path, dem, capsys, args, match):
     base = {"--start": "50.10,8.50", "--goal": "50.06,8.60", "--out": f"{tmp_path}/m.plan"}
