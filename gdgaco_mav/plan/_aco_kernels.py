@@ -36,13 +36,6 @@ def _rand(state):
 
 
 @njit(cache=True, inline="always")
-def _tau_read(tau, last, i, d, it, decay, tau_min):
-    """Pheromone of edge (i, d) as of the end of iteration ``it - 1``."""
-    v = tau[i, d] * decay[it - 1 - last[i]]
-    return v if v > tau_min else tau_min
-
-
-@njit(cache=True, inline="always")
 def sigmoid_gain(progress, lam):
     """Eq. 19/21: Gain = 1 / (1 + exp(-lambda * progress))."""
     return 1.0 / (1.0 + math.exp(-lam * progress))
@@ -116,6 +109,7 @@ def construct_ants(nbr, cost, length, energy, deg_count, h, tau, last, it, decay
         ok = False
         while nsteps < max_nodes - 1:
             total = 0.0
+            fdecay = decay[it - 1 - last[cur]]
             for d in range(deg):
                 j = nbr[cur, d]
                 w[d] = 0.0
@@ -137,7 +131,9 @@ def construct_ants(nbr, cost, length, energy, deg_count, h, tau, last, it, decay
                     eta = 1.0 / (2.0 * cost[cur, d] + h[j] - h[cur] + 1e-12)
                 else:
                     eta = 1.0 / length[cur, d]
-                ta = _tau_read(tau, last, cur, d, it, decay, tau_min)
+                ta = tau[cur, d] * fdecay  # as of the end of iteration it - 1 (lazy evaporation)
+                if ta < tau_min:
+                    ta = tau_min
                 if fast:
                     v = ta * eta * eta * nfac
                 else:
@@ -191,7 +187,7 @@ def _touch(tau, last, i, it, decay, tau_min, rho):
 def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, decay, tau_min, tau_max,
                      rho, lam, gain_on, mode, trails, trail_dirs, trail_len, reached, ant_cost,
                      quality_ref, d_ref, e_ref, sep_m, obs_weight, nx, n_layers, x_min, y_max, res,
-                     node_z, goal_xyz, goal, elite_trail, elite_dirs, elite_len, elite_weight):
+                     node_z, goal_xyz, goal, elite_trail, elite_dirs, elite_len, elite_weight, visits):
     """Backward moves: evaporation, deposit (eq. 25) and gain (eq. 18-21, applied by eq. 20).
 
     * Deposit (successful ants only, plus the best-so-far ant with ``elite_weight``): eq. 25's
@@ -202,6 +198,8 @@ def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, dec
     * Gain (every ant's trail, successful or not, when ``gain_on``): at each trail node i the
       neighbours of least progress (eq. 18) get ``+Gain_ij`` and all others ``-Gain_ij`` (eq. 20).
     * Finally every touched edge is clamped to ``[tau_min, tau_max]``.
+
+    ``visits`` is an int32 scratch array of the node count, all zeros (left all zeros).
     """
     n_ants = trails.shape[0]
     deg = nbr.shape[1]
@@ -238,11 +236,19 @@ def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, dec
             e = energy[i, d]
             e_term = e_ref / e if e > 0.0 else 1.0
             tau[i, d] += q * (d_ref / length[i, d] + e_term + obs_term) / 3.0
-    # gain eq. 18-21 on every ant's trail
+    # gain eq. 18-21 on every ant's trail: a node passed by c ants gets c times its gain, computed
+    # once (the gain of a node does not depend on the ant)
     if gain_on:
         for k in range(n_ants):
             for s in range(trail_len[k]):
+                visits[trails[k, s]] += 1
+        for k in range(n_ants):
+            for s in range(trail_len[k]):
                 i = trails[k, s]
+                count = visits[i]
+                if count == 0:
+                    continue
+                visits[i] = 0
                 if i == goal:
                     continue
                 progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node_z,
@@ -256,7 +262,7 @@ def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, dec
                 tol = 1e-12 * (1.0 + abs(best))
                 for d in range(deg):
                     if prog[d] < INF:
-                        g = sigmoid_gain(prog[d], lam)
+                        g = count * sigmoid_gain(prog[d], lam)
                         if prog[d] <= best + tol:
                             tau[i, d] += g
                         else:

@@ -77,6 +77,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     trails = np.zeros((ants, max_nodes), dtype=np.int32)
     trail_dirs = np.zeros((ants, max_nodes), dtype=np.int32)
     trail_len = np.zeros(ants, dtype=np.int64)
+    visits = np.zeros(n, dtype=np.int32)
     reached = np.zeros(ants, dtype=np.bool_)
     ant_cost = np.zeros(ants)
     ant_len = np.zeros(ants)
@@ -131,7 +132,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
                             mode, trails, trail_dirs, trail_len, reached, ant_cost, lower_bound, d_ref, e_ref,
                             problem.separation_m, obs_weight, nx, problem.n_layers, t.x_min_m, t.y_max_m,
                             t.resolution_m, problem.node_z_m, goal_xyz, problem.goal,
-                            best_trail, best_dirs, len(best_trail), elite_weight)
+                            best_trail, best_dirs, len(best_trail), elite_weight, visits)
         elapsed = time.perf_counter() - t_start
         history.append((best_cost, elapsed))
         stall = 0 if improved else stall + 1

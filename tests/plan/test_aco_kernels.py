@@ -160,7 +160,7 @@ def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_m
     ak.update_pheromone(p.nbr, p.cost, p.length_m, p.energy_j, h, p.clearance_m, tau, last, it, decay, tau_min,
                         tau_max, rho, lam, True, mode, trails, dirs, tl, reached, costs, lower_bound, d_ref, e_ref,
                         p.separation_m, obs_weight, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m,
-                        goal_xyz, p.goal, el, el_dirs, len(el), elite_weight)
+                        goal_xyz, p.goal, el, el_dirs, len(el), elite_weight, np.zeros(n, np.int32))
     ants = [(trails[k, :tl[k]].tolist(), bool(reached[k]), costs[k]) for k in range(n_ants)]
     ak.materialise(tau, last, it, decay, tau_min, tau)
     return ants, tau
