@@ -16,11 +16,6 @@ from sitl_tests.mock_faults import FaultConfig
 
 pytestmark = pytest.mark.sitl
 
-#: retries per sequence number for the lossy tests: a lost MISSION_REQUEST is only repeated by
-#: ArduPilot after 1 s, so the client must wait longer than its default 5 x 0.25 s to ride it out
-LOSSY_RETRIES = 12
-
-
 @pytest.mark.parametrize("n_route", [1, 2, 17, 599])
 def test_round_trip__ardupilot_missions_of_1_to_600_items_read_back_equal(start_autopilot, n_route):
     ap = start_autopilot()
@@ -63,7 +58,7 @@ def _lossy_uploads(ap, n_uploads: int, n_route: int, failures: list, done: list)
     try:
         with MavlinkLink.open(ap.url) as link:
             link.wait_heartbeat(timeout_s=10)
-            client = MissionClient(link, retries=LOSSY_RETRIES)
+            client = MissionClient(link)  # default timeouts and retries
             for k in range(n_uploads):
                 items = route(n_route, alt_m=30.0 + k)
                 try:
@@ -80,10 +75,6 @@ def _lossy_uploads(ap, n_uploads: int, n_route: int, failures: list, done: list)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "link client: a stale MISSION_ACK(ERROR) - ArduPilot's answer to a duplicate of the final item, "
-    "sent after the ACCEPTED one - arrives during the verify download and MissionTransferClient."
-    "_on_download_ack takes it as fatal (about 1 upload in 50 at 20 % loss)"))
 def test_lossy_link__50_uploads_at_20_percent_loss_all_succeed_and_read_back_equal(start_autopilot):
     """50 uploads (each verified by read-back) at 20 % loss each way, over 5 links of 10 in a row.
 
