@@ -19,7 +19,9 @@ def plan(problem: Problem, *, planner: Literal["gdgaco", "astar"] = "gdgaco", pa
          seed: int = 0, warm_start: PlanResult | None = None, time_budget_s: float | None = None) -> PlanResult:
     """Plan a path on ``problem``; always terminates and returns a :class:`PlanResult`.
 
-    ``params`` overrides the problem's parameters, ``time_budget_s`` their ``time_budget_s``;
+    ``params`` overrides the problem's colony parameters (ants, iterations, mode, ...; the edge
+    costs — ``g1``, ``g2``, ``energy_weight`` — were fixed by :func:`build_problem`),
+    ``time_budget_s`` their ``time_budget_s``;
     ``warm_start`` seeds GDGACO's pheromone with an earlier result's (same graph). Same seed and
     same problem give the same path.
     """
