@@ -290,3 +290,53 @@ def test_mission_planner_written_file_is_read(tmp_path):
     assert math.isclose(m.home_alt_amsl_m, 584.09, rel_tol=1e-6)
     assert [it.command for it in m.items] == [16, 22, 16]
     assert m.items[2].x == -353613256 and m.items[2].z == 50.0
+
+
+_F32 = st.floats(width=32, allow_nan=True, allow_infinity=False)
+_FRAMES = st.sampled_from([0, 2, 3, 5, 6, 10, 11])
+
+
+@st.composite
+def _raw_missions(draw):
+    """Arbitrary missions as an autopilot might return them (any frames, NaN params), with the
+    first route item current (the one thing a .plan file does not store)."""
+    autopilot = draw(st.sampled_from(["ardupilot", "px4"]))
+    n = draw(st.integers(1, 8))
+    items = []
+    for seq in range(n):
+        frame = draw(_FRAMES)
+        glob = frame in (0, 3, 5, 6, 10, 11)
+        x = draw(st.integers(-900_000_000, 900_000_000)) if glob else draw(st.integers(-1000, 1000))
+        y = draw(st.integers(-1_800_000_000, 1_800_000_000)) if glob else draw(st.integers(-1000, 1000))
+        items.append(MissionItem(seq=seq, frame=frame, command=draw(st.integers(16, 220)), current=0,
+                                 autocontinue=draw(st.integers(0, 1)), param1=draw(_F32), param2=draw(_F32),
+                                 param3=draw(_F32), param4=draw(_F32), x=x, y=y,
+                                 z=draw(st.floats(-500, 10_000, width=32))))
+    home_lat = draw(st.integers(-900_000_000, 900_000_000)) / 1e7
+    home_lon = draw(st.integers(-1_800_000_000, 1_800_000_000)) / 1e7
+    home_alt = draw(st.floats(-400, 9000, width=32))
+    if autopilot == "ardupilot":  # item 0 is home, as the files carry it
+        items[0] = MissionItem(seq=0, frame=5, command=16, x=deg_to_e7(home_lat), y=deg_to_e7(home_lon), z=home_alt)
+    first = 1 if autopilot == "ardupilot" else 0
+    if len(items) > first:
+        items[first] = MissionItem(**{**_fields(items[first]), "current": 1})
+    from gdgaco_mav.mission import Mission
+
+    return Mission(items=tuple(items), autopilot=autopilot, vehicle_type=draw(st.sampled_from([2, 10])),
+                   home_lat_deg=home_lat, home_lon_deg=home_lon, home_alt_amsl_m=home_alt,
+                   cruise_speed_m_s=draw(st.floats(0, 30, width=32)), hover_speed_m_s=draw(st.floats(0, 20, width=32)))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mission=_raw_missions())
+def test_plan_round_trip_of_arbitrary_items(tmp_path, mission):
+    assert read_mission(write_mission(tmp_path / "a.plan", mission)) == mission
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mission=_raw_missions())
+def test_wpl_round_trip_of_arbitrary_items(tmp_path, mission):
+    back = read_mission(write_mission(tmp_path / "a.waypoints", mission), autopilot=mission.autopilot,
+                        vehicle_type=mission.vehicle_type, cruise_speed_m_s=mission.cruise_speed_m_s,
+                        hover_speed_m_s=mission.hover_speed_m_s)
+    assert back == mission
