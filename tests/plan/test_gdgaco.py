@@ -186,3 +186,21 @@ def test_gdgaco_path__always_valid_or_an_honest_no_path(terrain_of, xy_of, ugv, 
             "start_equals_goal", "start_not_traversable", "goal_not_traversable", "goal_unreachable", "budget_out")
         if r.reason != "budget_out":
             assert ref.reason == r.reason
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 10_000), n=st.integers(3, 8))
+def test_air_gdgaco_path__always_valid_and_never_cheaper_than_astar(terrain_of, xy_of, copter, seed, n):
+    rng = np.random.default_rng(seed)
+    t = terrain_of(rng.uniform(0, 60, (n, n)), res=30.0)
+    a, b = rng.integers(0, n, 2), rng.integers(0, n, 2)
+    p = build_problem(t, copter, xy_of(t, *a), xy_of(t, *b))
+    r = plan(p, params=PlannerParams(iterations=10, ants=5), seed=seed)
+    ref = plan(p, planner="astar")
+    if p.start == p.goal:
+        assert r.status is PlanStatus.INVALID_INPUT
+    elif r.ok:
+        assert_valid_path(p, r)
+        assert r.history[-1][0] >= path_cost(p, [p.node_of(*c) for c in ref.cells]) - 1e-6
+    else:
+        assert len(r.cells) == 0 and (r.reason == "budget_out" or r.reason == ref.reason)

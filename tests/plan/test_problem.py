@@ -174,3 +174,9 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
                         e_term = max(float(p.energy_j[i, d]), 0.0) / p.e_ref_j_m
                         want = 0.5 * (0.5 * d_ij + 0.5 * e_term) + 0.5 * d_ij * phi
                         assert p.cost[i, d] == pytest.approx(want, rel=1e-5)
+
+
+def test_air_graph_too_large__raises_before_allocating(terrain_of, xy_of, copter):
+    t = terrain_of(np.zeros((800, 800)))
+    with pytest.raises(InvalidProblemError, match="smaller window"):
+        build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 799, 799))
