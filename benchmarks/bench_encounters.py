@@ -46,6 +46,8 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("n", nargs="?", type=int, default=200)
     ap.add_argument("--planner", default="gdgaco", choices=("gdgaco", "astar"))
+    ap.add_argument("--sensing", default="truth", choices=("truth", "adsb"),
+                    help="closed loop senses true states or ADS-B reports through the traffic table")
     ap.add_argument("--ugv-cid", type=float, default=None, help="C_Id threshold of UGV encounters (default 300)")
     args = ap.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
@@ -73,13 +75,14 @@ def main() -> int:
         if world is None:
             skipped += 1
             continue
-        rows.append(run_encounter(world, index=i - 1, kind=kind, terrain_name=tname, planner=args.planner, seed=i))
+        rows.append(run_encounter(world, index=i - 1, kind=kind, terrain_name=tname, planner=args.planner, seed=i,
+                                  sensing=args.sensing))
         if len(rows) % 20 == 0:
             print(f"  {len(rows)} encounters, {time.perf_counter() - t_all:.0f} s", file=sys.stderr, flush=True)
     wall = time.perf_counter() - t_all
 
     print(f"encounter suite: {len(rows)} encounters (+{skipped} windows without a first plan skipped), "
-          f"planner {args.planner}, commit {commit}, {wall:.0f} s wall")
+          f"planner {args.planner}, sensing {args.sensing}, commit {commit}, {wall:.0f} s wall")
     print(f"terrain windows from: {', '.join(names)}; UGV C_Id threshold "
           f"{args.ugv_cid if args.ugv_cid is not None else 300.0:g}, copter 30")
     groups = defaultdict(list)

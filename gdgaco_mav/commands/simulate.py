@@ -37,6 +37,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--runs", type=_count, default=1, metavar="N", help="number of runs (seeds seed..seed+N-1)")
     p.add_argument("--seed", type=_seed, metavar="N", help="seed of the first run (default: the scenario's)")
     p.add_argument("--no-replan", action="store_true", help="fly the first plan open loop (baseline)")
+    p.add_argument("--sensing", choices=("truth", "adsb"), default="truth",
+                   help="obstacles as they are, or as quantised ADS-B reports through the traffic table")
     p.add_argument("--json", action="store_true", help="print one JSON object per run")
     p.add_argument("--plot", metavar="OUT.png", help="draw run 0: flown track, re-plans, obstacle tracks")
     return p
@@ -54,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     for i in range(args.runs):
         world = sc.materialise(seed=base + i, terrain=terrain)
         res = run_closed_loop(world, planner=args.planner, seed=base + i, run=i,
-                              replanning=False if args.no_replan else None)
+                              replanning=False if args.no_replan else None, sensing=args.sensing)
         results.append(res)
         m = res.metrics
         if args.json:

@@ -33,10 +33,12 @@ import numpy as np
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.plan import PlanResult, Problem, build_problem, plan
+from gdgaco_mav.sim.adsb_feed import adsb_report, icao_for
 from gdgaco_mav.sim.scenario import ScenarioWorld
 from gdgaco_mav.world.encounter import route_from
 from gdgaco_mav.world.obstacles import MovingObstacle
 from gdgaco_mav.world.threat import Assessment, ThreatLevel, ThreatMonitor, assess
+from gdgaco_mav.world.traffic import TrafficTable
 
 log = logging.getLogger(__name__)
 
@@ -132,8 +134,16 @@ class _Loop:
     """State of one run (kept in one object so the steps stay small functions)."""
 
     def __init__(self, world: ScenarioWorld, *, planner: str, seed: int, run: int, replanning: bool,
-                 substeps: int) -> None:
+                 substeps: int, sensing: str = "truth") -> None:
+        if sensing not in ("truth", "adsb"):
+            raise ValueError(f"sensing: expected 'truth' or 'adsb', got {sensing!r}")
         self.world = world
+        self.sensing = sensing
+        self.table = TrafficTable(world.terrain.frame, params=world.scenario.threat) if sensing == "adsb" else None
+        specs = {s.id: s for s in world.moving_specs}
+        self.icao = {o.id: icao_for(i, specs[o.id].icao_address if o.id in specs else None)
+                     for i, o in enumerate(world.moving_obstacles)}
+        self.radius_by_key = {f"adsb:{self.icao[o.id]:06X}": o.radius_m for o in world.moving_obstacles}
         self.sc = world.scenario
         self.planner = planner
         self.seed = seed
@@ -168,13 +178,21 @@ class _Loop:
 
     # sensing -----------------------------------------------------------------------------
     def sensed(self, t: float, pos: np.ndarray) -> list[MovingObstacle]:
+        """The moving obstacles within sensing range: their true state, or (``sensing="adsb"``)
+        the traffic table's tracks built from quantised ADS-B reports of them."""
         rng = self.sc.threat.sensing_range_m
         out = []
         for o in self.world.moving_obstacles:
             d = float(o.signed_distance_at(t, pos[0], pos[1], pos[2])) - self.vehicle_radius_m
             if d <= rng:
                 out.append(o)
-        return out
+        if self.table is None:
+            return out
+        frame = self.world.terrain.frame
+        for o in out:
+            self.table.ingest(adsb_report(o, t, frame, icao_address=self.icao[o.id]), t)
+        return [tr.to_obstacle(self.radius_by_key.get(tr.key, self.sc.threat.traffic_radius_m))
+                for tr in self.table.tracks(t)]
 
     # planning ----------------------------------------------------------------------------
     def initial_plan(self) -> PlanResult:
@@ -325,17 +343,19 @@ class _Loop:
 
 
 def run_closed_loop(world: ScenarioWorld, *, planner: str | None = None, seed: int | None = None, run: int = 0,
-                    replanning: bool | None = None, substeps: int = 4) -> RunResult:
+                    replanning: bool | None = None, substeps: int = 4, sensing: str = "truth") -> RunResult:
     """One closed-loop run of a materialised scenario (see the module docstring).
 
     ``planner`` defaults to the scenario's, ``seed`` to the scenario's seed + ``run``,
     ``replanning`` to ``[replan] enabled`` (False flies the first plan open loop).
+    ``sensing``: ``"truth"`` (the obstacles' exact state within range) or ``"adsb"`` (quantised
+    ADS-B reports of them through a :class:`~gdgaco_mav.world.traffic.TrafficTable`).
     """
     sc = world.scenario
     planner = planner or sc.planner
     seed = sc.seed + run if seed is None else seed
     replanning = sc.replan.enabled if replanning is None else replanning
-    L = _Loop(world, planner=planner, seed=seed, run=run, replanning=replanning, substeps=substeps)
+    L = _Loop(world, planner=planner, seed=seed, run=run, replanning=replanning, substeps=substeps, sensing=sensing)
     first = L.initial_plan()
     if not first.ok:
         m = L.metrics(f"no_initial_path: {first.reason or first.status.name.lower()}", False, 0.0, first.plan_time_s)

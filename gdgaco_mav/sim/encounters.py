@@ -140,9 +140,9 @@ def make_encounter(terrain: Terrain, profile: VehicleProfile, rng: np.random.Gen
 
 
 def run_encounter(world: ScenarioWorld, *, index: int, kind: str, terrain_name: str = "",
-                  planner: str = "gdgaco", seed: int = 0) -> EncounterResult:
-    """Fly one encounter closed loop, open loop and as the oracle."""
-    closed = run_closed_loop(world, planner=planner, seed=seed, replanning=True, substeps=4)
+                  planner: str = "gdgaco", seed: int = 0, sensing: str = "truth") -> EncounterResult:
+    """Fly one encounter closed loop (``sensing`` as in run_closed_loop), open loop and as the oracle."""
+    closed = run_closed_loop(world, planner=planner, seed=seed, replanning=True, substeps=4, sensing=sensing)
     open_ = run_closed_loop(world, planner=planner, seed=seed, replanning=False, substeps=4)
     sc = world.scenario
     all_seeing = dataclasses.replace(sc, threat=dataclasses.replace(sc.threat, sensing_range_m=1e9,

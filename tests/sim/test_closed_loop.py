@@ -49,3 +49,13 @@ def test_closed_loop__timeout_is_reported_not_faked(copter_world):
     m = run_closed_loop(short).metrics
     assert not m.reached_goal and m.status == "timeout" and m.mission_time_s == pytest.approx(60.0)
     assert m.executed_length_m == pytest.approx(60.0 * copter_world.profile.vehicle.cruise_speed_m_s, rel=1e-6)
+
+
+def test_closed_loop__sensing_through_adsb_reports_and_the_traffic_table_also_avoids(copter_world):
+    m = run_closed_loop(copter_world, sensing="adsb").metrics
+    assert m.collisions == 0 and m.replans >= 1 and m.reached_goal
+
+
+def test_closed_loop__unknown_sensing_mode_is_refused(copter_world):
+    with pytest.raises(ValueError, match="sensing"):
+        run_closed_loop(copter_world, sensing="radar")
