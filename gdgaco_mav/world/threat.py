@@ -31,7 +31,7 @@ import numpy as np
 
 from gdgaco_mav.config import ThreatParams
 from gdgaco_mav.world.encounter import (Approach, closest_approach, collision_distance_index, in_collision_cone,
-                                        route_approach)
+                                        route_approach, route_from)
 from gdgaco_mav.world.obstacles import MovingObstacle
 
 log = logging.getLogger(__name__)
@@ -110,6 +110,20 @@ def assess(ob: MovingObstacle, now_s: float, vehicle_xyz: np.ndarray, vehicle_v:
     return Assessment(obstacle_id=ob.id, t_s=now_s, distance_m=distance, cid=cid, in_cone=cone, approach=appr,
                       vehicle_approach=vappr,
                       safety_radius_m=safety, miss_m=miss, route_conflict=bool(conflict), raw_level=raw)
+
+
+def assess_all(obstacles, now_s: float, vehicle_xyz: np.ndarray, vehicle_v: np.ndarray,
+               route_xyz_m: np.ndarray, route_t_s: np.ndarray, *, params: ThreatParams,
+               vehicle_radius_m: float, clearance_m: float) -> list[Assessment]:
+    """:func:`assess` for every moving obstacle (e.g. ``TrafficTable.obstacles(now_s)``).
+
+    The route is cut at ``now_s`` first (:func:`~gdgaco_mav.world.encounter.route_from`), so a
+    whole mission's timed route can be passed every tick.
+    """
+    rest_p, rest_t = route_from(route_xyz_m, route_t_s, now_s)
+    return [assess(o, now_s, vehicle_xyz, vehicle_v, rest_p, rest_t, params=params,
+                   vehicle_radius_m=vehicle_radius_m, clearance_m=clearance_m)
+            for o in obstacles if isinstance(o, MovingObstacle)]
 
 
 @dataclass

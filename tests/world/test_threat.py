@@ -73,3 +73,15 @@ def test_monitor__rises_at_once_falls_after_hold_and_acts_only_on_current_confli
     assert a.level == ThreatLevel.LOW
     (a,) = mon.update([threat], 6.5)
     assert a.level == ThreatLevel.HIGH and a.act  # rises again at once
+
+
+def test_assess_all__cuts_the_route_at_now_and_skips_static_obstacles():
+    from gdgaco_mav.world.obstacles import Cylinder
+    from gdgaco_mav.world.threat import assess_all
+
+    obs = [ob(280, 0, -10, 0, id="a"), Cylinder(x_m=0, y_m=0, radius_m=5), ob(250, -150, 0, 10, id="b")]
+    out = assess_all(obs, 0.0, ROUTE[0], V_VEH, ROUTE, TIMES, params=PARAMS, vehicle_radius_m=0.5, clearance_m=2.0)
+    assert [(a.obstacle_id, a.raw_level) for a in out] == [("a", ThreatLevel.HIGH), ("b", ThreatLevel.LOW)]
+    later = assess_all(obs[:1], 20.0, np.array([200.0, 0, 100]), V_VEH, ROUTE, TIMES, params=PARAMS,
+                       vehicle_radius_m=0.5, clearance_m=2.0)
+    assert later[0].approach.t_s >= 20.0  # only the route still ahead counts
