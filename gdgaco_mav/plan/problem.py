@@ -27,7 +27,7 @@ import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from gdgaco_mav.geo.terrain import Terrain
 from gdgaco_mav.plan import _build_kernels as bk
 from gdgaco_mav.plan import _graph_kernels as gk
 from gdgaco_mav.world.obstacles import MovingObstacle, Obstacle, static_signed_distance
+
+if TYPE_CHECKING:
+    from gdgaco_mav.geo.octree import Octree
 
 log = logging.getLogger(__name__)
 
@@ -194,8 +197,14 @@ def _node_for(terrain: Terrain, profile: VehicleProfile, layers_agl_m: np.ndarra
 
 def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[float, float],
                   goal_xy: tuple[float, float], *, obstacles: Sequence[Obstacle] = (),
-                  start_time_s: float = 0.0, params: PlannerParams | None = None) -> Problem:
+                  start_time_s: float = 0.0, params: PlannerParams | None = None,
+                  occupancy: "Octree | None" = None) -> Problem:
     """Build the graph and costs of a planning problem (see the module docstring).
+
+    ``occupancy`` (optional, :class:`gdgaco_mav.geo.octree.Octree`): extra occupied volume, e.g.
+    obstacle volumes already rasterised (and inflated) by whoever built the octree; a node whose
+    centre (x, y, z AMSL) falls in an occupied cube is not traversable. It does not enter the
+    clearance term of the objective (only ``obstacles`` do).
 
     Raises :class:`InvalidProblemError` for a start or goal outside the grid, a NaN in the
     terrain, invalid parameters or a graph too large for memory. A start or goal that is not
@@ -252,6 +261,12 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         traversable = clearance >= sep
     else:
         traversable = traversable_mask(terrain, veh).ravel() & (clearance >= sep)
+    if occupancy is not None:
+        rr, cc = np.divmod(np.arange(ny * nx), nx)
+        xs, ys = terrain.cell_center_xy(rr, cc)
+        xs = np.repeat(np.asarray(xs, float), n_layers)
+        ys = np.repeat(np.asarray(ys, float), n_layers)
+        traversable &= ~np.asarray(occupancy.occupied(xs, ys, node_z), dtype=bool)
 
     n_dirs = len(dirs)
     speed = float(veh.cruise_speed_m_s)

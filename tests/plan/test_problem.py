@@ -10,7 +10,7 @@ import pytest
 from gdgaco_mav.config import PlannerParams
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
-from gdgaco_mav.plan import build_problem
+from gdgaco_mav.plan import build_problem, plan
 from gdgaco_mav.plan.problem import AIR_DIRS, GROUND_DIRS
 from gdgaco_mav.world.obstacles import Cylinder, MovingObstacle
 
@@ -180,3 +180,18 @@ def test_air_graph_too_large__raises_before_allocating(terrain_of, xy_of, copter
     t = terrain_of(np.zeros((800, 800)))
     with pytest.raises(InvalidProblemError, match="smaller window"):
         build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 799, 799))
+
+
+def test_octree_occupancy__blocks_the_air_nodes_inside_it(hills_terrain, xy_of, copter):
+    from gdgaco_mav.geo.octree import Octree
+    t = hills_terrain(10, seed=2, amp_m=20.0)
+    tree = Octree.covering((0.0, 0.0, 0.0), (300.0, 300.0, 400.0), 10.0)
+    tree.insert_box((100.0, 100.0, 0.0), (200.0, 200.0, 400.0))  # a tall block in the middle
+    p = build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 9, 9), occupancy=tree)
+    xyz = p.xyz_of(np.arange(p.n_nodes))
+    inside = (xyz[:, 0] > 100) & (xyz[:, 0] < 200) & (xyz[:, 1] > 100) & (xyz[:, 1] < 200)
+    assert inside.any()
+    np.testing.assert_array_equal(p.traversable, ~inside)
+    r = plan(p, planner="astar")
+    assert r.ok and not ((r.xyz_m[:, 0] > 100) & (r.xyz_m[:, 0] < 200) & (r.xyz_m[:, 1] > 100)
+                         & (r.xyz_m[:, 1] < 200)).any()
