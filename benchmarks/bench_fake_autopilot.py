@@ -99,7 +99,7 @@ def main() -> None:
     bench_core_tick(20.0 if args.quick else 60.0)
     bench_server_items(600)
     bench_client_uploads(20 if args.quick else 50, 49, 0.0, None, verify=False)
-    bench_client_uploads(5 if args.quick else 20, 9, 0.2, 12, verify=True)
+    bench_client_uploads(5 if args.quick else 20, 9, 0.2, None, verify=True)
 
 
 if __name__ == "__main__":
