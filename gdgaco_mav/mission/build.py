@@ -9,8 +9,12 @@ the vehicle starts, the last the goal.
   ``NAV_RETURN_TO_LAUNCH`` (the profile's ``air.end_action``);
 * UGV: ``DO_CHANGE_SPEED`` then ``NAV_WAYPOINT`` for waypoints 2..n.
 
-ArduPilot missions get the home position as item 0 (``MAV_FRAME_GLOBAL_INT``, AMSL altitude,
-the convention MAVSDK's importer also uses) and the route from seq 1; PX4 missions have no home
+Route items use the frames the issue and the ground stations name: MAV_FRAME_GLOBAL_RELATIVE_ALT
+(3), MAV_FRAME_GLOBAL_TERRAIN_ALT (10) or MAV_FRAME_GLOBAL (0), sent in MISSION_ITEM_INT with degE7
+coordinates (the ``*_INT`` frame variants 5/6/11 are deprecated in MAVLink's common.xml and are
+what Mission Planner and QGroundControl do not write). ArduPilot missions get the home position as
+item 0 (``MAV_FRAME_GLOBAL``, AMSL altitude, as ArduPilot itself reports it on read-back) and the
+route from seq 1; PX4 missions have no home
 item. The first route item is marked ``current`` (as QGroundControl and MAVSDK do). Latitudes and
 longitudes are degE7 integers; altitudes are rounded to 1 cm and stored as float32 values, so
 that a mission survives MISSION_ITEM_INT (float32 ``z``) and every file format bit for bit.
@@ -31,9 +35,9 @@ from gdgaco_mav.mission.items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL_INT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
     MAV_FRAME_MISSION,
     MissionItem,
     deg_to_e7,
@@ -44,9 +48,9 @@ AltFrame = Literal["relative", "terrain", "amsl"]
 
 #: ``--alt-frame`` name → MAV_FRAME of the route items
 ALT_FRAMES: dict[str, int] = {
-    "relative": MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    "terrain": MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
-    "amsl": MAV_FRAME_GLOBAL_INT,
+    "relative": MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    "terrain": MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    "amsl": MAV_FRAME_GLOBAL,
 }
 
 #: DO_CHANGE_SPEED param1: speed type 1 = ground speed
@@ -113,7 +117,7 @@ def build_mission(waypoints: Sequence[Sequence[float]], *, profile: VehicleProfi
 
     specs: list[dict] = []
     if autopilot == "ardupilot":
-        specs.append(dict(frame=MAV_FRAME_GLOBAL_INT, command=MAV_CMD_NAV_WAYPOINT, x=deg_to_e7(home_lat),
+        specs.append(dict(frame=MAV_FRAME_GLOBAL, command=MAV_CMD_NAV_WAYPOINT, x=deg_to_e7(home_lat),
                           y=deg_to_e7(home_lon), z=home_alt))
     speed = dict(frame=MAV_FRAME_MISSION, command=MAV_CMD_DO_CHANGE_SPEED, param1=SPEED_TYPE_GROUND,
                  param2=float(np.float32(veh.cruise_speed_m_s)), param3=-1.0, param4=0.0)

@@ -208,7 +208,7 @@ def wpl_text(mission: Mission) -> str:
     if mission.has_home_item:
         lines.extend(_wpl_line(i, it) for i, it in enumerate(mission.items))
     else:
-        home = MissionItem(seq=0, frame=MAV_FRAME_GLOBAL_INT, command=MAV_CMD_NAV_WAYPOINT,
+        home = MissionItem(seq=0, frame=MAV_FRAME_GLOBAL, command=MAV_CMD_NAV_WAYPOINT,
                            x=deg_to_e7(mission.home_lat_deg), y=deg_to_e7(mission.home_lon_deg),
                            z=mission.home_alt_amsl_m)
         lines.append(_wpl_line(0, home))
@@ -300,7 +300,7 @@ def _read_plan(path: Path, text: str) -> Mission:
 
     items: list[MissionItem] = []
     if autopilot == "ardupilot":
-        items.append(MissionItem(seq=0, frame=MAV_FRAME_GLOBAL_INT, command=MAV_CMD_NAV_WAYPOINT,
+        items.append(MissionItem(seq=0, frame=MAV_FRAME_GLOBAL, command=MAV_CMD_NAV_WAYPOINT,
                                  x=deg_to_e7(home_lat), y=deg_to_e7(home_lon), z=home_alt))
     for n, raw in enumerate(raw_items):
         iw = f"{where}: items[{n}]"

@@ -16,9 +16,9 @@ from gdgaco_mav.mission.items import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL_INT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
     MAV_FRAME_MISSION,
 )
 
@@ -36,7 +36,7 @@ def test_copter_ardupilot__home_then_takeoff_speed_waypoints_rtl():
     assert _commands(m) == [MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_CHANGE_SPEED,
                             MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH]
     home = m.items[0]
-    assert (home.seq, home.frame, home.z) == (0, MAV_FRAME_GLOBAL_INT, 120.0)
+    assert (home.seq, home.frame, home.z) == (0, MAV_FRAME_GLOBAL, 120.0)
     assert (home.x, home.y) == (-339500000, 188800000)
     assert [it.seq for it in m.items] == list(range(6))
     assert m.has_home_item and m.route_items[0].command == MAV_CMD_NAV_TAKEOFF
@@ -53,7 +53,7 @@ def test_copter_px4__no_home_item_route_from_seq_0():
 def test_takeoff_climbs_to_first_altitude_and_waypoints_follow_route():
     m = build_mission(ROUTE, profile=COPTER, home_alt_amsl_m=120.0)
     takeoff = m.items[1]
-    assert takeoff.z == 40.0 and takeoff.frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    assert takeoff.z == 40.0 and takeoff.frame == MAV_FRAME_GLOBAL_RELATIVE_ALT
     assert math.isnan(takeoff.param4)  # yaw unchanged
     wps = [it for it in m.items[2:] if it.command == MAV_CMD_NAV_WAYPOINT]
     assert [(it.x, it.y) for it in wps] == [(-339512345, 188823456), (-339530000, 188840000)]
@@ -84,9 +84,9 @@ def test_ugv__speed_then_waypoints_no_takeoff_or_land():
     assert m.hover_speed_m_s == 0.0
 
 
-@pytest.mark.parametrize("frame,mav_frame", [("relative", MAV_FRAME_GLOBAL_RELATIVE_ALT_INT),
-                                              ("terrain", MAV_FRAME_GLOBAL_TERRAIN_ALT_INT),
-                                              ("amsl", MAV_FRAME_GLOBAL_INT)])
+@pytest.mark.parametrize("frame,mav_frame", [("relative", MAV_FRAME_GLOBAL_RELATIVE_ALT),
+                                              ("terrain", MAV_FRAME_GLOBAL_TERRAIN_ALT),
+                                              ("amsl", MAV_FRAME_GLOBAL)])
 def test_alt_frames_map_to_mav_frames(frame, mav_frame):
     m = build_mission(ROUTE, profile=COPTER, alt_frame=frame, home_alt_amsl_m=120.0)
     positional = [it for it in m.route_items if it.command in (MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT)]

@@ -63,7 +63,7 @@ def test_plan_has_the_qgc_fields(tmp_path):
     items = mis["items"]
     assert len(items) == len(m.route_items)  # home lives in plannedHomePosition
     takeoff = items[0]
-    assert takeoff["type"] == "SimpleItem" and takeoff["command"] == 22 and takeoff["frame"] == 6
+    assert takeoff["type"] == "SimpleItem" and takeoff["command"] == 22 and takeoff["frame"] == 3
     assert takeoff["params"] == [0.0, 0.0, 0.0, None, -33.95, 18.88, 40.0]  # NaN yaw -> null
     assert takeoff["autoContinue"] is True
     assert [it["doJumpId"] for it in items] == list(range(1, len(items) + 1))
@@ -155,7 +155,14 @@ def test_mavsdk_reads_the_plan_items_we_built(tmp_path, mavsdk_systems, autopilo
     m = _mission(autopilot, profile, alt_frame=alt_frame)
     path = write_mission(tmp_path / "m.plan", m)
     data = mavsdk_systems[ap_id].import_qgroundcontrol_mission(str(path))
-    assert [_from_mavsdk(it) for it in data.mission_items] == list(m.items)
+    got = [_from_mavsdk(it) for it in data.mission_items]
+    if m.has_home_item:
+        # .plan keeps home only as plannedHomePosition; MAVSDK synthesises the ArduPilot home
+        # item in MAV_FRAME_GLOBAL_INT (5), we in MAV_FRAME_GLOBAL (0) as ArduPilot reports it
+        # on read-back. Both are AMSL and ArduPilot ignores item 0's frame: compare the rest.
+        assert got[0].frame == 5 and m.items[0].frame == 0
+        got[0] = MissionItem(**{**_fields(got[0]), "frame": 0})
+    assert got == list(m.items)
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
@@ -316,7 +323,7 @@ def _raw_missions(draw):
     home_lon = draw(st.integers(-1_800_000_000, 1_800_000_000)) / 1e7
     home_alt = draw(st.floats(-400, 9000, width=32))
     if autopilot == "ardupilot":  # item 0 is home, as the files carry it
-        items[0] = MissionItem(seq=0, frame=5, command=16, x=deg_to_e7(home_lat), y=deg_to_e7(home_lon), z=home_alt)
+        items[0] = MissionItem(seq=0, frame=0, command=16, x=deg_to_e7(home_lat), y=deg_to_e7(home_lon), z=home_alt)
     first = 1 if autopilot == "ardupilot" else 0
     if len(items) > first:
         items[first] = MissionItem(**{**_fields(items[first]), "current": 1})

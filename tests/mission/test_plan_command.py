@@ -50,7 +50,7 @@ def test_copter_plan_file_report_and_picture(tmp_path, dem):
     doc = json.loads(out.read_text())
     assert doc["mission"]["firmwareType"] == 3 and doc["mission"]["vehicleType"] == 2
     mission = read_mission(out)
-    assert mission.items[1].command == MAV_CMD_NAV_TAKEOFF and mission.items[1].frame == 11
+    assert mission.items[1].command == MAV_CMD_NAV_TAKEOFF and mission.items[1].frame == 10
     report = json.loads(rep.read_text())
     assert report["min_agl_m"] >= 20.0 - 1e-6
     assert report["route_valid"] is True
@@ -65,7 +65,7 @@ def test_px4_copter_plan_has_no_home_item(tmp_path, dem):
                  "--planner", "astar", "--autopilot", "px4", "--alt-frame", "amsl", "--out", out, "--quiet") == 0
     mission = read_mission(out)
     assert mission.autopilot == "px4" and mission.items[0].command == MAV_CMD_NAV_TAKEOFF
-    assert mission.items[0].frame == 5 and mission.items[0].z > 400.0  # AMSL over the Taunus
+    assert mission.items[0].frame == 0 and mission.items[0].z > 400.0  # AMSL over the Taunus
 
 
 def test_unreachable_goal_exits_3_and_writes_nothing(tmp_path, dem, capsys):
