@@ -37,7 +37,7 @@ WINDOWS = [
     ("hilly N44W072", "N44W072.hgt", (400, 500)),
     ("mountainous N44W072", "N44W072.hgt", (550, 450)),  # about half the cells beyond 15 degrees
 ]
-FULL_TILE = "N50E008.hgt"
+FULL_TILES = ("N50E008.hgt", "S33E018.hgt")  # rolling; coast + 23 % sea, the largest metric grid
 
 
 def _load(tile: str):
@@ -252,12 +252,12 @@ def warm_replan_bench():
           f" build_problem again + warm plan {1e3 * st.median(rebuilt):.1f} ms")
 
 
-def full_tile(seeds_n: int):
+def full_tile(seeds_n: int, tile: str):
     """Run in a fresh process so that ru_maxrss is this run's peak."""
     from gdgaco_mav.config import PlannerParams, load_vehicle
     from gdgaco_mav.plan import build_problem, plan
     ugv = load_vehicle("ugv")
-    t = _load(FULL_TILE)
+    t = _load(tile)
     ny, nx = t.shape
     start, goal = _endpoints(t, ugv, ((20, 20), (ny - 21, nx - 21)))
     dist_km = math.dist(start, goal) / 1e3
@@ -329,10 +329,10 @@ def main() -> int:
     ap.add_argument("--ablation", action="store_true")
     ap.add_argument("--quick", action="store_true", help="5 seeds, windows only")
     ap.add_argument("--window", help="only the windows whose label contains this text")
-    ap.add_argument("--full-tile-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--full-tile-only", metavar="TILE", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.full_tile_only:
-        print(json.dumps(full_tile(args.seeds)))
+        print(json.dumps(full_tile(args.seeds, args.full_tile_only)))
         return 0
     seeds = list(range(5 if args.quick else args.seeds))
     # warm the JIT once so that no window pays the compilation
@@ -343,23 +343,24 @@ def main() -> int:
     air_bench(seeds)
     moving_bench(seeds[:10])
     warm_replan_bench()
-    print(f"\nfull tile {FULL_TILE} (fresh process, {args.seeds} seeds):")
-    res = subprocess.run([sys.executable, __file__, "--full-tile-only", "--seeds", str(args.seeds)],
-                         capture_output=True, text=True, cwd=REPO)
-    if res.returncode != 0:
-        print(res.stderr)
-        return 1
-    f = json.loads(res.stdout.strip().splitlines()[-1])
-    print(f"  grid {f['shape'][0]}x{f['shape'][1]} x {f['res']:.1f} m, start-goal {f['dist_km']:.1f} km, "
-          f"optimum {f['opt_len_km']:.1f} km over {f['cells']} cells")
-    print(f"  build_problem {f['build_s']:.2f} s, cost-to-go (reverse Dijkstra) {f['h_s']:.2f} s, "
-          f"A* {f['astar_s']:.2f} s, scipy dijkstra {f['scipy_s']:.2f} s (same cost: {f['scipy_same']})")
-    print(f"  gdgaco first plan on the new problem (cost-to-go included) {f['first_plan_s']:.2f} s")
-    print(_fmt("gdgaco default", f["summary"]) + " (later seeds reuse the cached cost-to-go)")
-    print(f"  peak RSS: after loading the tile {f['rss_loaded_mb']:.0f} MB, after build + GDGACO + A* "
-          f"{f['rss_planned_mb']:.0f} MB, after scipy's CSR copy {f['rss_final_mb']:.0f} MB; "
-          f"graph arrays {f['graph_mb']:.0f} MB; peak of the planner's own allocations (tracemalloc, "
-          f"build_problem + first plan) {f['traced_peak_mb']:.0f} MB")
+    for tile in FULL_TILES:
+        print(f"\nfull tile {tile} (fresh process, {args.seeds} seeds):")
+        res = subprocess.run([sys.executable, __file__, "--full-tile-only", tile, "--seeds", str(args.seeds)],
+                             capture_output=True, text=True, cwd=REPO)
+        if res.returncode != 0:
+            print(res.stderr)
+            return 1
+        f = json.loads(res.stdout.strip().splitlines()[-1])
+        print(f"  grid {f['shape'][0]}x{f['shape'][1]} x {f['res']:.1f} m, start-goal {f['dist_km']:.1f} km, "
+              f"optimum {f['opt_len_km']:.1f} km over {f['cells']} cells")
+        print(f"  build_problem {f['build_s']:.2f} s, cost-to-go (reverse Dijkstra) {f['h_s']:.2f} s, "
+              f"A* {f['astar_s']:.2f} s, scipy dijkstra {f['scipy_s']:.2f} s (same cost: {f['scipy_same']})")
+        print(f"  gdgaco first plan on the new problem (cost-to-go included) {f['first_plan_s']:.2f} s")
+        print(_fmt("gdgaco default", f["summary"]) + " (later seeds reuse the cached cost-to-go)")
+        print(f"  peak RSS: after loading the tile {f['rss_loaded_mb']:.0f} MB, after build + GDGACO + A* "
+              f"{f['rss_planned_mb']:.0f} MB, after scipy's CSR copy {f['rss_final_mb']:.0f} MB; "
+              f"graph arrays {f['graph_mb']:.0f} MB; peak of the planner's own allocations (tracemalloc, "
+              f"build_problem + first plan) {f['traced_peak_mb']:.0f} MB")
     print("\nfirst build + plan (100x100) in a fresh process: build_problem, gdgaco, astar (s)")
     for name, c in (("numba cache present", compile_info), ("empty numba cache", compile_cost(cold=True))):
         extra = sum(c["first"]) - sum(c["second"])

@@ -18,10 +18,11 @@ from numba import njit
 
 @njit(cache=True)
 def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, check_diag, min_agl_m,
-                  nbr, dz_t, length_t):
-    n = node_z.shape[0]
+                  nbr, dz_t, length_t, first):
+    """Nodes ``first .. first + dz_t.shape[1] - 1``; ``dz_t[d, i - first]``, ``length_t[d, i - first]``."""
     n_dirs = dirs.shape[0]
-    for i in range(n):
+    for i in range(first, first + dz_t.shape[1]):
+        o = i - first
         cell = i // n_layers
         layer = i - cell * n_layers
         r = cell // nx
@@ -30,8 +31,8 @@ def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, che
             dr = dirs[d, 0]
             dc = dirs[d, 1]
             planar = res * math.sqrt(dr * dr + dc * dc)
-            dz_t[d, i] = 0.0
-            length_t[d, i] = planar
+            dz_t[d, o] = 0.0
+            length_t[d, o] = planar
             r2 = r + dr
             c2 = c + dc
             l2 = layer + dirs[d, 2]
@@ -50,18 +51,19 @@ def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, che
                     continue
             nbr[i, d] = j
             h = node_z[j] - node_z[i]
-            dz_t[d, i] = h
-            length_t[d, i] = math.sqrt(planar * planar + h * h)
+            dz_t[d, o] = h
+            length_t[d, o] = math.sqrt(planar * planar + h * h)
 
 
 @njit(cache=True)
-def edge_cost(nbr, length_t, energy32, phi, has_phi, g1, g2, w, e_ref, cost, length32):
-    """``c = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` (+inf where there is no edge)."""
-    n, n_dirs = nbr.shape
-    for i in range(n):
+def edge_cost(nbr, length_t, energy32, phi, has_phi, g1, g2, w, e_ref, cost, length32, first):
+    """``c = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` (+inf where there is no edge),
+    for the nodes ``first .. first + length_t.shape[1] - 1``."""
+    n_dirs = nbr.shape[1]
+    for i in range(first, first + length_t.shape[1]):
         for d in range(n_dirs):
             j = nbr[i, d]
-            ln = length_t[d, i]
+            ln = length_t[d, i - first]
             en = energy32[i, d]
             length32[i, d] = ln
             if j < 0:

@@ -287,23 +287,23 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     if not e_ref > 0:
         e_ref = 1.0
     min_agl = float(profile.air.min_agl_m) if profile.is_air else 0.0
-    dz_t = np.empty((n_dirs, n), dtype=np.float32)
-    length_t = np.empty((n_dirs, n), dtype=np.float32)
-    bk.edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, np.ascontiguousarray(dirs), res,
-                     profile.is_air, min_agl, nbr, dz_t, length_t)
-    # the energy model is numpy: apply it to one direction and one chunk of nodes at a time so that
-    # its temporaries stay small, writing straight into energy32
-    for d in range(n_dirs):
-        planar = res * math.hypot(int(dirs[d, 0]), int(dirs[d, 1]))
-        for a in range(0, n, _ENERGY_CHUNK):
-            b = min(n, a + _ENERGY_CHUNK)
+    # one chunk of nodes at a time: geometry (numba), the numpy energy model per direction, then
+    # the edge objective, so that the temporaries stay small
+    dirs_c = np.ascontiguousarray(dirs)
+    for a in range(0, n, _ENERGY_CHUNK):
+        b = min(n, a + _ENERGY_CHUNK)
+        dz_t = np.empty((n_dirs, b - a), dtype=np.float32)
+        length_t = np.empty((n_dirs, b - a), dtype=np.float32)
+        bk.edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs_c, res, profile.is_air, min_agl,
+                         nbr, dz_t, length_t, a)
+        for d in range(n_dirs):
+            planar = res * math.hypot(int(dirs[d, 0]), int(dirs[d, 1]))
             if profile.is_air:
-                energy32[a:b, d] = multirotor_edge_energy_j(planar, dz_t[d, a:b], **mr)
+                energy32[a:b, d] = multirotor_edge_energy_j(planar, dz_t[d], **mr)
             else:
-                energy32[a:b, d] = ground_edge_energy_j(length_t[d, a:b], np.arctan2(dz_t[d, a:b], planar), **gp)
-    bk.edge_cost(nbr, length_t, energy32, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
-                 cost, length32)
-    del dz_t, length_t
+                energy32[a:b, d] = ground_edge_energy_j(length_t[d], np.arctan2(dz_t[d], planar), **gp)
+        bk.edge_cost(nbr, length_t, energy32, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
+                     cost, length32, a)
     deg_count = (nbr >= 0).sum(axis=1).astype(np.int32)
 
     start = _node_for(terrain, profile, layers, start_xy, "start_xy")
