@@ -35,3 +35,30 @@ def test_simulate__bad_scenario_is_one_line_exit_2(tmp_path, capsys):
     assert main(["simulate", "--scenario", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and f"{bad}:3: [scenario] speed: unknown key" in err
+
+
+def test_simulate__start_inside_an_obstacle_is_no_path_exit_3(repo_root, tmp_path, capsys):
+    dem = repo_root / "gdgaco_mav" / "data" / "taunus_srtm3_N50E008_crop.tif"
+    scen = tmp_path / "blocked.toml"
+    scen.write_text(f"""[scenario]
+name = "blocked"
+vehicle = "ugv"
+[terrain]
+files = ["{dem}"]
+margin_m = 300.0
+[start]
+lat_deg = 50.08
+lon_deg = 8.52
+[goal]
+lat_deg = 50.08
+lon_deg = 8.53
+[[cylinder]]
+id = "pond"
+lat_deg = 50.08
+lon_deg = 8.52
+radius_m = 200.0
+""")
+    assert main(["simulate", "--scenario", str(scen), "--json"]) == 3
+    out, err = capsys.readouterr()
+    assert json.loads(out)["status"] == "no_initial_path: start_not_traversable"
+    assert "no initial path" in err and err.count("\n") == 1
