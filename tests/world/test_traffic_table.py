@@ -152,3 +152,32 @@ def test_real_sitl_capture__every_adsb_report_accepted_with_the_home_offset(shar
         assert tr.z_m == pytest.approx(rep.altitude_mm / 1000 + home_amsl_m)
     assert len(seen) == 11 and outcomes["new_track"] == 11
     assert sum(t.rejected.values()) == 0 and outcomes["accepted"] + outcomes["new_track"] == sum(outcomes.values())
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(heading=st.floats(0, 359.99), speed=st.floats(0, 300), climb=st.floats(-20, 20),
+       period=st.floats(0.2, 3.0), n=st.integers(2, 12))
+def test_a_consistent_constant_velocity_stream_is_always_accepted(heading, speed, climb, period, n):
+    t = table()
+    hr = math.radians(heading)
+    outs = []
+    for k in range(n):
+        tk = k * period
+        outs.append(t.ingest(adsb(east_m=speed * math.sin(hr) * tk, north_m=speed * math.cos(hr) * tk,
+                                  alt_m=500 + climb * tk, heading_deg=heading, speed_m_s=speed, climb_m_s=climb), tk))
+    assert outs[0] is Outcome.NEW_TRACK and all(o is Outcome.ACCEPTED for o in outs[1:])
+    assert not t.rejected and t.tracks((n - 1) * period)[0].reports == n
+
+
+@settings(max_examples=100, deadline=None)
+@given(lat=st.integers(-2**31, 2**31 - 1), lon=st.integers(-2**31, 2**31 - 1), flags=st.integers(0, 65535),
+       tslc=st.integers(0, 255), now=st.floats(-1e6, 1e6))
+def test_any_report_is_either_a_track_or_a_counted_outcome(lat, lon, flags, tslc, now):
+    t = table()
+    rep = TrafficReport(icao_address=1, lat_e7=lat, lon_e7=lon, altitude_mm=0, flags=flags, tslc_s=tslc)
+    out = t.ingest(rep, now)
+    assert out is Outcome.NEW_TRACK or (out.rejected and sum(t.rejected.values()) == 1)
