@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -57,7 +58,7 @@ class EncounterResult:
 
 def _scenario(name: str, profile: VehicleProfile, *, tick_s: float, max_time_s: float, threat: ThreatParams,
               planner: PlannerParams) -> Scenario:
-    return Scenario(path=__import__("pathlib").Path(f"<encounter {name}>"), name=name, vehicle=profile.name,
+    return Scenario(path=Path(f"<encounter {name}>"), name=name, vehicle=profile.name,
                     terrain_files=(), start_lat_lon=(0.0, 0.0), goal_lat_lon=(0.0, 0.0), tick_s=tick_s,
                     max_time_s=max_time_s, threat=threat, replan=ReplanSettings(min_interval_s=1.0, time_budget_s=2.0),
                     planner_params=planner)

@@ -132,3 +132,13 @@ def test_obstacle_files_are_included_relative_to_the_scenario(tmp_path, sample_d
     world = load_scenario(p).materialise()
     (cyl,) = world.static_obstacles
     assert cyl.id == "c" and np.isinf(cyl.z_max_m)
+
+
+def test_start_outside_the_terrain_is_a_world_file_error_naming_the_table(tmp_path, sample_dir):
+    p = tmp_path / "s.toml"
+    p.write_text(BASE.format(dem=sample_dir / "taunus_srtm3_N50E008_crop.tif").replace(
+        "[terrain]\n", "[terrain]\nbounds_wgs84 = [8.50, 50.06, 8.60, 50.10]\n").replace(
+        "lat_deg = 50.08\nlon_deg = 8.52", "lat_deg = 50.20\nlon_deg = 8.52"))
+    sc = load_scenario(p)
+    with pytest.raises(WorldFileError, match=r"\[start\]: start 50.200000,8.520000 is outside the terrain"):
+        sc.materialise()
