@@ -44,9 +44,11 @@ Out = tuple[int, object]
 MSG_SYS_STATUS, MSG_GPS_RAW_INT, MSG_ATTITUDE, MSG_GLOBAL_POSITION_INT = 1, 24, 30, 33
 MSG_MISSION_CURRENT, MSG_VFR_HUD, MSG_BATTERY_STATUS, MSG_AUTOPILOT_VERSION = 42, 74, 147, 148
 MSG_HOME_POSITION, MSG_EXTENDED_SYS_STATE, MSG_ADSB_VEHICLE = 242, 245, 246
+MSG_NAV_CONTROLLER_OUTPUT, MSG_POSITION_TARGET_GLOBAL_INT, MSG_EKF_STATUS_REPORT = 62, 87, 193
 STREAMABLE = frozenset({MSG_SYS_STATUS, MSG_GPS_RAW_INT, MSG_ATTITUDE, MSG_GLOBAL_POSITION_INT,
                         MSG_MISSION_CURRENT, MSG_VFR_HUD, MSG_BATTERY_STATUS, MSG_HOME_POSITION,
-                        MSG_EXTENDED_SYS_STATE, MSG_ADSB_VEHICLE})
+                        MSG_EXTENDED_SYS_STATE, MSG_ADSB_VEHICLE, MSG_NAV_CONTROLLER_OUTPUT,
+                        MSG_POSITION_TARGET_GLOBAL_INT, MSG_EKF_STATUS_REPORT})
 #: PX4 streams these without being asked (interval, s)
 PX4_DEFAULT_STREAMS = {MSG_SYS_STATUS: 1.0, MSG_GLOBAL_POSITION_INT: 0.2, MSG_MISSION_CURRENT: 1.0,
                        MSG_BATTERY_STATUS: 1.0, MSG_HOME_POSITION: 2.0, MSG_EXTENDED_SYS_STATE: 1.0,
@@ -352,6 +354,25 @@ class AutopilotCore:
             return [(c, mavlink.MAVLink_attitude_message(self.boot_ms(now_s), 0.0, 0.0, yaw, 0.0, 0.0, 0.0))]
         if mid == MSG_AUTOPILOT_VERSION:
             return [self._autopilot_version()]
+        if mid == MSG_EKF_STATUS_REPORT:
+            flags = 831 if self._ekf_ready else 1024  # as ArduCopter SITL: attitude..abs pos / uninitialised
+            return [(c, mavlink.MAVLink_ekf_status_report_message(flags, 0.01, 0.01, 0.001, 0.01, 0.0, 0.0))]
+        if mid in (MSG_NAV_CONTROLLER_OUTPUT, MSG_POSITION_TARGET_GLOBAL_INT):
+            target = v.last_target
+            if mid == MSG_NAV_CONTROLLER_OUTPUT:
+                if target is None:
+                    return [(c, mavlink.MAVLink_nav_controller_output_message(0, 0, 0, 0, 0, 0, 0, 0))]
+                tx, ty, tz = target
+                bearing = int(round(math.degrees(math.atan2(tx - v.x_m, ty - v.y_m))))
+                dist = min(int(round(math.hypot(tx - v.x_m, ty - v.y_m))), 65535)
+                return [(c, mavlink.MAVLink_nav_controller_output_message(
+                    0.0, 0.0, bearing, bearing, dist, tz - v.z_m, 0.0, 0.0))]
+            if target is None:
+                return []
+            lat, lon, alt = v.frame.to_geodetic(*target)
+            return [(c, mavlink.MAVLink_position_target_global_int_message(
+                self.boot_ms(now_s), 0, 65016, deg_to_e7(float(lat)), deg_to_e7(float(lon)), float(alt),
+                0, 0, 0, 0, 0, 0, 0, 0))]
         if mid == MSG_ADSB_VEHICLE:
             return self._adsb(now_s, force=True)
         return None

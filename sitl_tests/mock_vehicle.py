@@ -100,6 +100,8 @@ class Vehicle:
     speed_m_s: float = 0.0
     sim_time_s: float = 0.0
     home_alt_m: float = 0.0
+    #: where the vehicle was heading at the last step (local x, y, z), None when holding still
+    last_target: tuple[float, float, float] | None = None
     _active: MissionItem | None = None
     _guided_target: tuple[float, float, float] | None = None
     _events: list[object] = field(default_factory=list)
@@ -248,6 +250,7 @@ class Vehicle:
     def _substep(self, dt: float) -> None:
         self.sim_time_s += dt
         target = self._target()
+        self.last_target = target if self.armed else None
         x0, y0, z0 = self.x_m, self.y_m, self.z_m
         if target is not None and self.armed:
             self._move_towards(target, dt)
