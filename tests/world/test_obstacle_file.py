@@ -151,3 +151,34 @@ def test_agl_top_of_an_area_uses_the_highest_ground_under_it(tmp_path):
                         "bottom_agl_m = 0\ntop_agl_m = 20\n")
     (box,) = load_obstacles(p, FRAME, terrain)
     assert box.z_min_m == pytest.approx(100.0) and box.z_max_m == pytest.approx(170.0)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+xy = st.floats(-20_000, 20_000, allow_nan=False)
+
+
+@settings(max_examples=30, deadline=None)
+@given(cx=xy, cy=xy, r=st.floats(0.5, 500), vx=st.floats(-50, 50), vy=st.floats(-50, 50),
+       px=st.lists(st.tuples(xy, xy), min_size=3, max_size=6, unique=True), t0=st.floats(0, 1000))
+def test_round_trip__local_shapes_written_in_wgs84_load_back_where_they_were(tmp_path_factory, cx, cy, r, vx, vy,
+                                                                             px, t0):
+    lat, lon, _ = FRAME.to_geodetic(cx, cy)
+    plat, plon, _ = FRAME.to_geodetic(np.array([p[0] for p in px]), np.array([p[1] for p in px]))
+    verts = ", ".join(f"[{a!r}, {b!r}]" for a, b in zip(plat.tolist(), plon.tolist()))
+    text = (f"[[cylinder]]\nid = 'c'\nlat_deg = {float(lat)!r}\nlon_deg = {float(lon)!r}\nradius_m = {r!r}\n"
+            f"[[polygon]]\nid = 'p'\nvertices = [{verts}]\n"
+            f"[[moving]]\nid = 'm'\nlat_deg = {float(lat)!r}\nlon_deg = {float(lon)!r}\nvx_m_s = {vx!r}\n"
+            f"vy_m_s = {vy!r}\nradius_m = {r!r}\nalt_amsl_m = 250.0\nstart_time_s = {t0!r}\n")
+    p = tmp_path_factory.mktemp("rt") / "o.toml"
+    p.write_text(text)
+    cyl, poly, mov = load_obstacles(p, FRAME)
+    assert (cyl.x_m, cyl.y_m, cyl.radius_m) == (pytest.approx(cx, abs=1e-3), pytest.approx(cy, abs=1e-3), r)
+    got = np.asarray(poly.vertices_m)
+    want = np.asarray(px, dtype=float)
+    if len(want) > 3 and tuple(want[0]) == tuple(want[-1]):
+        want = want[:-1]
+    assert got.shape == want.shape and np.allclose(got, want, atol=1e-3)
+    assert (mov.x_m, mov.y_m, mov.z_m, mov.vx_m_s, mov.vy_m_s, mov.t0_s) == (
+        pytest.approx(cx, abs=1e-3), pytest.approx(cy, abs=1e-3), 250.0, vx, vy, t0)
