@@ -226,7 +226,7 @@ class LinkParams:
     retries: int = 5
     signing_key_file: str = ""
     require_signing: bool = False
-    adaptive_item_timeout: bool = False  #: item timeout from the measured round trip (≤ item_timeout_s)
+    adaptive_item_timeout: bool = True  #: resend sooner: item timeout from the measured round trip (≤ item_timeout_s)
     min_item_timeout_s: float = 0.02  #: floor of the adaptive item timeout
 
     def __post_init__(self) -> None:

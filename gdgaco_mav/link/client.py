@@ -20,6 +20,7 @@ import logging
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from gdgaco_mav.config import LinkParams
 from gdgaco_mav.errors import MissionTransferError
 from gdgaco_mav.link.results import MissionResult
 from gdgaco_mav.link.transfer import MissionTransferClient, Progress, TransferOutcome
@@ -38,13 +39,14 @@ _MAX_WAIT_S = 0.1
 class MissionClient:
     """Mission upload/download/clear/set-current/partial-write over one link, one at a time."""
 
-    def __init__(self, link: Any, *, params: Any = None, timeout_s: float | None = None,
+    def __init__(self, link: Any, *, params: LinkParams | None = None, timeout_s: float | None = None,
                  item_timeout_s: float | None = None, retries: int | None = None) -> None:
         self.link = link
-        kw = dict(timeout_s=1.5, item_timeout_s=0.25, retries=5)
-        if params is not None:
-            kw.update(timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
-                      retries=params.retries)
+        if params is None:
+            params = LinkParams()
+        kw: dict[str, Any] = dict(timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
+                                  retries=params.retries, adaptive_timeout=params.adaptive_item_timeout,
+                                  min_item_timeout_s=params.min_item_timeout_s)
         for k, v in (("timeout_s", timeout_s), ("item_timeout_s", item_timeout_s), ("retries", retries)):
             if v is not None:
                 kw[k] = v

@@ -220,6 +220,8 @@ class MissionTransferClient:
         self._received: list[MissionItem] = []
         self._count = 0
         self._tries = 0  # consecutive timeouts at the current sequence
+        self._progress_s = 0.0  # when the sequence last advanced (or the operation started)
+        self._pushed = False  # upload: item _highest was sent unrequested (after INVALID_SEQUENCE)
         self._resends = 0
         self._copies = 0  # upload: times item _highest was sent; download: times the request was sent
         self._sent_at: float | None = None  # first send of the newest item/request (RTT sample)
@@ -271,6 +273,7 @@ class MissionTransferClient:
         self.operation = op
         self.mission_type = mission_type
         self._started_s = now_s
+        self._progress_s = now_s
 
     def start_upload(self, now_s: float, items: Sequence[MissionItem], *,
                      mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
@@ -287,7 +290,7 @@ class MissionTransferClient:
         self.step = Step.WAIT_FIRST_REQUEST
         msg = mavlink.MAVLink_mission_count_message(self.target_system, self.target_component,
                                                     len(items), mission_type)
-        return self._send(now_s, msg, self.timeout_s)
+        return self._send(now_s, msg, self._command_wait())
 
     def start_partial_write(self, now_s: float, items: Sequence[MissionItem], *,
                             mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
@@ -303,19 +306,19 @@ class MissionTransferClient:
         self.step = Step.WAIT_FIRST_REQUEST
         msg = mavlink.MAVLink_mission_write_partial_list_message(
             self.target_system, self.target_component, self._first, self._last, mission_type)
-        return self._send(now_s, msg, self.timeout_s)
+        return self._send(now_s, msg, self._command_wait())
 
     def start_download(self, now_s: float, *, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
         self._begin(Operation.DOWNLOAD, now_s, mission_type)
         self.step = Step.WAIT_COUNT
         msg = mavlink.MAVLink_mission_request_list_message(self.target_system, self.target_component, mission_type)
-        return self._send(now_s, msg, self.timeout_s)
+        return self._send(now_s, msg, self._command_wait())
 
     def start_clear(self, now_s: float, *, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
         self._begin(Operation.CLEAR, now_s, mission_type)
         self.step = Step.WAIT_ACK
         msg = mavlink.MAVLink_mission_clear_all_message(self.target_system, self.target_component, mission_type)
-        return self._send(now_s, msg, self.timeout_s)
+        return self._send(now_s, msg, self._command_wait())
 
     def start_set_current(self, now_s: float, seq: int) -> list[Any]:
         """MISSION_SET_CURRENT; done when MISSION_CURRENT reports ``seq``."""
@@ -325,7 +328,7 @@ class MissionTransferClient:
         self.step = Step.WAIT_CURRENT
         self._current_target = seq
         msg = mavlink.MAVLink_mission_set_current_message(self.target_system, self.target_component, seq)
-        return self._send(now_s, msg, self.timeout_s)
+        return self._send(now_s, msg, self._command_wait())
 
     def cancel(self, now_s: float) -> list[Any]:
         """Abort the running operation: MISSION_ACK(OPERATION_CANCELLED) to the vehicle."""
@@ -341,18 +344,21 @@ class MissionTransferClient:
         if not self.busy or now_s < self.deadline_s:
             return []
         self._tries += 1
-        if self._tries > self.retries:
+        item_step = self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS)
+        # give up after `retries` timeouts, but never before the patience of the fixed timeouts
+        patience_s = (self.retries + 1) * (self.item_timeout_s if item_step else self.timeout_s)
+        if self._tries > self.retries and now_s - self._progress_s >= patience_s - 1e-9:
             if self._ignored_error is not None:  # it was not stale after all
                 self._finish(self._ignored_error, f"and no answer after {self.retries} retries ({self.step.value})")
             else:
                 self._finish(MissionResult.TIMEOUT, f"no answer after {self.retries} retries ({self.step.value})")
             return []
         self._resends += 1
-        if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS):
+        if item_step:
             self._copies += 1
         log.debug("mission %s: timeout in %s, resend %d/%d", self.operation.value, self.step.value,  # type: ignore[union-attr]
                   self._tries, self.retries)
-        wait = self._item_wait() if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS) else self.timeout_s
+        wait = self._item_wait() if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS) else self._command_wait()
         return self._send(now_s, self._last_sent, wait)
 
     def on_message(self, now_s: float, msg: Any) -> list[Any]:
@@ -392,6 +398,17 @@ class MissionTransferClient:
         if not self.adaptive_timeout or self._srtt is None:
             return self.item_timeout_s
         return min(self.item_timeout_s, max(self.min_item_timeout_s, self._srtt + 4.0 * self._rttvar))
+
+    def _command_wait(self) -> float:
+        """Wait for the answer to a command: ``timeout_s``, or (adaptive, once round trips were
+        measured) 4 item timeouts but at least 0.1 s (the vehicle may do work before answering)."""
+        if not self.adaptive_timeout or self._srtt is None:
+            return self.timeout_s
+        return min(self.timeout_s, max(0.1, 4.0 * self._item_wait()))
+
+    def _advanced(self, now_s: float) -> None:
+        self._tries = 0
+        self._progress_s = now_s
 
     def _rtt_sample(self, now_s: float) -> None:
         """Karn's rule: only answers to a message sent once are timed."""
@@ -437,9 +454,14 @@ class MissionTransferClient:
             if self._highest >= self._first:
                 self._rtt_sample(now_s)
             self._highest = seq
-            self._tries = 0
+            self._advanced(now_s)
             self._copies = 1
             self._sent_at = now_s
+            self._pushed = False
+        elif seq == self._highest and self._pushed:
+            # the vehicle's first request for the item we already pushed: that copy answers it
+            self._pushed = False
+            return []
         else:
             self._resends += 1  # a re-request: answer it, the vehicle bounds its own retries
             if seq == self._highest:
@@ -458,9 +480,10 @@ class MissionTransferClient:
                     and self._last_item_seq == self._highest):
                 log.debug("INVALID_SEQUENCE after re-sent item %d: sending %d", self._highest, self._highest + 1)
                 self._highest += 1
-                self._tries = 0
+                self._advanced(now_s)
                 self._copies = 1
                 self._sent_at = None  # not requested: no RTT sample
+                self._pushed = True
                 return self._send_item(now_s, self._highest)
             log.debug("INVALID_SEQUENCE during upload (not fatal)")
             return []
@@ -486,7 +509,7 @@ class MissionTransferClient:
     # --- download ------------------------------------------------------------------------
     def _on_count(self, now_s: float, msg: Any) -> list[Any]:
         self._count = int(msg.count)
-        self._tries = 0
+        self._advanced(now_s)
         if self._count == 0:
             ack = self._ack(MissionResult.ACCEPTED)
             self._finish(MissionResult.ACCEPTED)
@@ -508,7 +531,7 @@ class MissionTransferClient:
             return []
         self._received.append(item_from_msg(msg))
         self._rtt_sample(now_s)
-        self._tries = 0
+        self._advanced(now_s)
         if len(self._received) == self._count:
             ack = self._ack(MissionResult.ACCEPTED)
             self._finish(MissionResult.ACCEPTED)

@@ -171,3 +171,15 @@ def test_link__signing_key_in_config_signs_outgoing_and_persists_timestamp(tmp_p
     rx.close()
     assert data[0] == 0xFD and data[2] & 0x01  # MAVLink 2, signed
     assert int((tmp_path / "k.key.timestamp").read_text()) > 0
+
+
+def test_mission_client__takes_timing_from_link_params():
+    class FakeLink:
+        system_id, component_id, target_system, target_component = 255, 190, 1, 1
+
+    params = LinkParams(retries=9, item_timeout_s=0.1, transfer_timeout_s=2.0,
+                        adaptive_item_timeout=True, min_item_timeout_s=0.03)
+    m = MissionClient(FakeLink(), params=params).machine
+    assert (m.retries, m.item_timeout_s, m.timeout_s, m.adaptive_timeout, m.min_item_timeout_s) == \
+        (9, 0.1, 2.0, True, 0.03)
+    assert MissionClient(FakeLink(), params=params, retries=3).machine.retries == 3

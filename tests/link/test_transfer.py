@@ -405,3 +405,27 @@ def test_adaptive_timeout__follows_the_measured_round_trip_within_bounds(wire):
     fixed.on_message(0.005, request(wire, 0))
     fixed.on_message(0.010, request(wire, 1))
     assert fixed.deadline_s - 0.010 == pytest.approx(0.25)
+
+
+def test_adaptive_timeout__resends_sooner_but_gives_up_no_sooner_than_the_spec(wire):
+    c = MissionTransferClient(own_system=255, own_component=190, target_system=1,
+                              adaptive_timeout=True, min_item_timeout_s=0.02)
+    c.start_upload(0.0, waypoints(4))
+    c.on_message(0.004, request(wire, 0))
+    c.on_message(0.008, request(wire, 1))  # ~4 ms round trips measured
+    t0, resends = 0.008, 0
+    while not c.finished:
+        t = c.deadline_s
+        resends += len(c.on_tick(t))
+    assert c.result is MissionResult.TIMEOUT
+    assert t - t0 >= 6 * 0.25 - 1e-9  # the patience of 5 retries x 250 ms is kept
+    assert resends > 5  # but it tried more often meanwhile
+
+
+def test_upload__first_request_for_a_pushed_item_is_not_answered_twice(client, wire):
+    upload_through(client, wire, waypoints(4), upto=1)
+    client.on_tick(client.deadline_s)  # resend item 0
+    assert client.on_message(0.3, ack(wire, mavlink.MAV_MISSION_INVALID_SEQUENCE))[0].seq == 1  # push 1
+    assert client.on_message(0.31, request(wire, 1)) == []  # the vehicle's late request for 1
+    assert client.on_message(0.32, request(wire, 1))[0].seq == 1  # a real re-request is answered
+    assert client.on_message(0.33, request(wire, 2))[0].seq == 2
