@@ -33,7 +33,8 @@ from gdgaco_mav.geo.frame import LocalFrame
 from gdgaco_mav.link.mavlink import mavlink
 from gdgaco_mav.mission.items import deg_to_e7
 from sitl_tests.mock_mission import MissionServer, Nack
-from sitl_tests.mock_vehicle import PX4_MODES, Reached, Text, Vehicle
+from sitl_tests.mock_vehicle import (MISSION_STATE_COMPLETE, MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED,
+                                     PX4_MODES, Reached, Text, Vehicle)
 
 log = logging.getLogger(__name__)
 
@@ -298,6 +299,8 @@ class AutopilotCore:
         if v.armed:
             base |= 128
         status = mavlink.MAV_STATE_ACTIVE if v.armed and not v.landed else mavlink.MAV_STATE_STANDBY
+        if self._last_tick is not None and self._t0 is not None and self._last_tick - self._t0 < 2.0:
+            status = mavlink.MAV_STATE_BOOT  # ArduCopter's first heartbeats (capture)
         return (self.component_id, mavlink.MAVLink_heartbeat_message(
             v.profile.vehicle.mav_type, ap, base, v.custom_mode, status, 3))
 
@@ -380,10 +383,17 @@ class AutopilotCore:
     def _mission_current(self) -> Out:
         v = self.vehicle
         mode = 1 if v.mode == "AUTO" else 0
-        first = 1 if self.mission.has_home_item else 0
-        seq = v.current_seq if self.mission.count > first else 0
-        return (self.component_id, mavlink.MAVLink_mission_current_message(
-            seq, self.mission.total_without_home, v.mission_state, mode))
+        total = self.mission.total_without_home
+        state = v.mission_state
+        if total == 0 and state != MISSION_STATE_COMPLETE:
+            state = MISSION_STATE_NO_MISSION
+        elif total > 0 and state == MISSION_STATE_NO_MISSION:
+            state = MISSION_STATE_NOT_STARTED
+        seq = v.current_seq
+        if (self.autopilot == "ardupilot" and not v.seq_chosen
+                and state in (MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED)):
+            seq = 0  # ArduCopter reports 0 until the mission has started or an item was chosen (capture)
+        return (self.component_id, mavlink.MAVLink_mission_current_message(seq, total, state, mode))
 
     def _home_position(self, now_s: float) -> Out:
         lat, lon, alt = self.vehicle.home_geodetic()

@@ -100,6 +100,8 @@ class Vehicle:
     speed_m_s: float = 0.0
     sim_time_s: float = 0.0
     home_alt_m: float = 0.0
+    #: a current item was chosen (DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT) or the mission ran
+    seq_chosen: bool = False
     #: where the vehicle was heading at the last step (local x, y, z), None when holding still
     last_target: tuple[float, float, float] | None = None
     _active: MissionItem | None = None
@@ -214,6 +216,7 @@ class Vehicle:
         if self.mission.has_home_item and seq == 0:
             seq = 1
         self.current_seq = seq
+        self.seq_chosen = True
         self._active = self.mission.item(seq)
         self._refresh_mission_state()
         return True

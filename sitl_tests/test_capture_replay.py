@@ -83,3 +83,68 @@ def test_replay__fake_answers_the_capture_s_ground_station_like_the_real_arducop
     # the re-asks and the cancel come at the real times (within a tick or two)
     for (tr, sr), (tf, sf) in zip(real, fake):
         assert abs(tr - tf) < 0.06, (sr, tr, tf)
+
+
+def _replay_all(capture):
+    """Feed the capture's ground-station messages; return (real, fake) lists of (t, msg) from 1/1."""
+    lat, lon, alt = HOME
+    core = build_core(profile=load_vehicle("copter"), frame=LocalFrame(origin_lat_deg=lat, origin_lon_deg=lon),
+                      home_xy=(0.0, 0.0), ground_height=flat_ground(alt), ekf_delay_s=EKF_READY_S)
+    real, fake = [], []
+    now = 0.0
+    core.tick(now)
+    for t, msg in capture:
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src == (1, 1):
+            real.append((t, msg))
+            continue
+        if src != (255, 190) or msg.get_type() in ("HEARTBEAT", "PARAM_REQUEST_READ"):
+            continue
+        while now + TICK_S < t:
+            now += TICK_S
+            fake += [(now, m) for _, m in core.tick(now)]
+        now = t
+        fake += [(now, m) for _, m in core.handle(msg, 255, 190, now)]
+    while now < capture[-1][0]:
+        now += TICK_S
+        fake += [(now, m) for _, m in core.tick(now)]
+    return real, fake
+
+
+def _transitions(msgs, key, t_from=0.0):
+    out = []
+    for t, m in msgs:
+        k = key(m)
+        if t >= t_from and (not out or out[-1] != k):
+            out.append(k)
+    return out
+
+
+@pytest.mark.slow
+def test_replay__telemetry_rates_modes_and_mission_progress_match_the_capture(shared_captures):
+    real, fake = _replay_all(_read_capture(shared_captures / "arducopter-sitl-flight.tlog"))
+
+    def count(msgs, kind):
+        return sum(1 for t, m in msgs if m.get_type() == kind and 100.0 <= t < 120.0)
+
+    # the streams the capture's station asked for arrive at the same rates (20 s window in flight)
+    for kind in ("GLOBAL_POSITION_INT", "MISSION_CURRENT", "SYS_STATUS", "GPS_RAW_INT", "HOME_POSITION",
+                 "EXTENDED_SYS_STATE", "EKF_STATUS_REPORT", "NAV_CONTROLLER_OUTPUT",
+                 "POSITION_TARGET_GLOBAL_INT", "HEARTBEAT"):
+        n_real, n_fake = count(real, kind), count(fake, kind)
+        assert n_real > 0 and abs(n_fake - n_real) <= max(1, 0.1 * n_real), (kind, n_real, n_fake)
+
+    def hb(m):
+        return (m.custom_mode, bool(m.base_mode & 128))
+
+    assert _transitions([x for x in fake if x[1].get_type() == "HEARTBEAT"], hb) == \
+        _transitions([x for x in real if x[1].get_type() == "HEARTBEAT"], hb)  # STABILIZE, GUIDED, armed, AUTO, RTL, disarmed
+
+    def mc(m):
+        return (m.seq, m.total, m.mission_state, m.mission_mode)
+
+    def only(msgs, kind):
+        return [x for x in msgs if x[1].get_type() == kind]
+
+    assert _transitions(only(fake, "MISSION_CURRENT"), mc, 40.0) == _transitions(only(real, "MISSION_CURRENT"), mc, 40.0)
+    assert [m.seq for _, m in only(fake, "MISSION_ITEM_REACHED")] == [m.seq for _, m in only(real, "MISSION_ITEM_REACHED")]

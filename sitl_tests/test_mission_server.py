@@ -143,7 +143,8 @@ def test_mission_current__total_leaves_home_out():
     assert "MISSION_CURRENT" not in types(g.advance(0.5))  # not streamed until asked
     g.command(511, 42, 100000)
     current = [m for m in g.advance(0.3) if m.get_type() == "MISSION_CURRENT"]
-    assert current and current[-1].total == 5 and current[-1].seq == 1
+    # total leaves home out; seq is 0 until the mission starts, as in the capture
+    assert current and (current[-1].total, current[-1].seq, current[-1].mission_state) == (5, 0, 2)
 
 
 def test_px4__requests_with_request_int_has_no_home_and_reads_int_frames():
