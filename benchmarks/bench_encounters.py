@@ -1,7 +1,7 @@
 """Encounter suite: seeded random encounters on real terrain windows, closed loop vs open loop.
 
 Each encounter (see ``gdgaco_mav/sim/encounters.py``) places moving obstacles so that they meet
-the vehicle's first route (crossing, head-on, overtaking, several at once), then flies it three
+the vehicle's first route (crossing, head-on, overtaking, several along the route, several at once), then flies it three
 ways: the closed loop (sensing + re-planning), the same first plan open loop (no re-planning:
 its collisions show the suite is hard), and an all-seeing oracle (every obstacle known at t = 0)
 whose collision-free run witnesses that a collision-free route exists. Target (issue 5): no

@@ -9,7 +9,9 @@ the kind of encounter:
 * ``head_on``: against the course (180° ± 10°);
 * ``overtaking``: along the course, slower than the vehicle (it is overtaken) or faster (it
   overtakes the vehicle from behind);
-* ``multi``: two or three of the above at different t*.
+* ``multi``: two or three of the above at different t*;
+* ``simultaneous``: two or three of the above from different directions, all meeting the route
+  within a few seconds of the same t* (several threats at once).
 
 Every encounter is then flown three ways (:func:`run_encounter`):
 
@@ -36,7 +38,7 @@ from gdgaco_mav.sim.closed_loop import RunMetrics, run_closed_loop
 from gdgaco_mav.sim.scenario import ReplanSettings, Scenario, ScenarioWorld
 from gdgaco_mav.world.obstacles import MovingObstacle
 
-KINDS = ("crossing", "head_on", "overtaking", "multi")
+KINDS = ("crossing", "head_on", "overtaking", "multi", "simultaneous")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -99,14 +101,20 @@ def make_encounter(terrain: Terrain, profile: VehicleProfile, rng: np.random.Gen
     route_p, route_t = np.asarray(first.xyz_m), np.asarray(first.times_s)
     v_veh = profile.vehicle.cruise_speed_m_s
     air = profile.is_air
-    kinds = [kind] if kind != "multi" else list(rng.choice(["crossing", "head_on", "overtaking"],
-                                                            size=int(rng.integers(2, 4))))
+    if kind in ("multi", "simultaneous"):
+        kinds = list(rng.choice(["crossing", "head_on", "overtaking"], size=int(rng.integers(2, 4)),
+                                replace=kind == "multi"))
+    else:
+        kinds = [kind]
     obstacles = []
     t_end = float(route_t[-1])
+    t_common = float(rng.uniform(0.3, 0.7) * t_end)
     for k, sub in enumerate(kinds):
         t_star = float(rng.uniform(0.25, 0.75) * t_end)
         if kind == "multi":  # spread them out along the route
             t_star = float((0.2 + 0.6 * (k + rng.uniform(0.1, 0.9)) / len(kinds)) * t_end)
+        elif kind == "simultaneous":  # all at once, a few seconds apart
+            t_star = t_common + float(rng.uniform(-3.0, 3.0))
         pos, course = _course(route_p, route_t, t_star)
         if air:
             speed = float(rng.uniform(4.0, 15.0))
