@@ -100,6 +100,8 @@ class Vehicle:
     speed_m_s: float = 0.0
     sim_time_s: float = 0.0
     home_alt_m: float = 0.0
+    #: DO_CHANGE_SPEED in force (m/s), else the profile's cruise speed
+    speed_override_m_s: float | None = None
     #: a current item was chosen (DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT) or the mission ran
     seq_chosen: bool = False
     #: where the vehicle was heading at the last step (local x, y, z), None when holding still
@@ -210,6 +212,14 @@ class Vehicle:
         self._start_auto()
         return 0
 
+    def change_speed(self, speed_m_s: float) -> int:
+        """DO_CHANGE_SPEED: ground/air speed for the rest of the flight (-1 or 0: back to cruise)."""
+        if not speed_m_s > 0:
+            self.speed_override_m_s = None
+        else:
+            self.speed_override_m_s = min(float(speed_m_s), self.profile.vehicle.max_speed_m_s)
+        return 0
+
     def set_current(self, seq: int) -> bool:
         if not 0 <= seq < max(self.mission.count, 1):
             return False
@@ -283,7 +293,7 @@ class Vehicle:
         tx, ty, tz = target
         dx, dy = tx - self.x_m, ty - self.y_m
         dist = math.hypot(dx, dy)
-        speed = self.profile.vehicle.cruise_speed_m_s
+        speed = self.speed_override_m_s or self.profile.vehicle.cruise_speed_m_s
         step = min(dist, speed * dt)
         if dist > 1e-9:
             self.x_m += dx / dist * step
@@ -342,8 +352,8 @@ class Vehicle:
                 return (self.x_m, self.y_m, self.z_m) if not self.landed else None
             if item.command in NAV_COMMANDS or item.command == 20:
                 break
-            if item.command == 178 and item.param2 > 0:
-                log.info("mission: speed change to %.1f m/s ignored by the kinematic model", item.param2)
+            if item.command == 178:
+                self.change_speed(item.param2)
             self._advance()
         else:
             return None

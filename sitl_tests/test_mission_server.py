@@ -295,3 +295,18 @@ def test_ugv__drives_the_mission_on_the_terrain_with_the_ground_energy_model(sam
     assert max(abs(a) for a in agl) < 1e-6  # on the ground all the way
     assert power and all(abs(p - q) / q < 0.35 for p, q in power)  # eq. 5 (plus the m·a term)
     assert v.mode == "HOLD" and v.battery_remaining < 1.0
+
+
+def test_do_change_speed__item_and_command_change_the_kinematic_speed():
+    g = make()
+    items = route(3, step_deg=0.003)
+    items.insert(1, MissionItem(seq=1, frame=2, command=178, param1=1, param2=3.0, param3=-1))
+    items = [MissionItem(**{**{f: getattr(it, f) for f in MissionItem.__dataclass_fields__}, "seq": i})
+             for i, it in enumerate(items)]
+    _fly_auto(g, items)
+    g.advance(3.0)
+    v = g.core.vehicle
+    assert v.speed_override_m_s == 3.0 and abs(v.speed_m_s - 3.0) < 0.05
+    assert g.command(178, 1, 6.0, -1).result == 0
+    g.advance(1.0)
+    assert abs(v.speed_m_s - 6.0) < 0.05
