@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
-from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.plan import PlanResult, Problem, build_problem, plan
 from gdgaco_mav.sim.adsb_feed import adsb_report, icao_for
+from gdgaco_mav.sim.replan import replan_route, route_velocity
 from gdgaco_mav.sim.scenario import ScenarioWorld
 from gdgaco_mav.world.encounter import route_from
 from gdgaco_mav.world.obstacles import MovingObstacle
@@ -94,17 +94,6 @@ class RunResult:
 def _route_position(route_p: np.ndarray, route_t: np.ndarray, t: np.ndarray) -> np.ndarray:
     t = np.clip(np.asarray(t, dtype=float), route_t[0], route_t[-1])
     return np.stack([np.interp(t, route_t, route_p[:, k]) for k in range(3)], axis=-1)
-
-
-def _route_velocity(route_p: np.ndarray, route_t: np.ndarray, t: float) -> np.ndarray:
-    if len(route_t) < 2 or t >= route_t[-1]:
-        return np.zeros(3)
-    j = int(np.clip(np.searchsorted(route_t, t, side="right"), 1, len(route_t) - 1))
-    return (route_p[j] - route_p[j - 1]) / (route_t[j] - route_t[j - 1])
-
-
-def _inflated(obs: list[MovingObstacle], margin_m: float) -> list[MovingObstacle]:
-    return [dataclasses.replace(o, radius_m=o.radius_m + margin_m) for o in obs] if margin_m > 0 else list(obs)
 
 
 def _piece_energy_j(world: ScenarioWorld, p: np.ndarray) -> float:
@@ -211,95 +200,29 @@ class _Loop:
             self.trace.routes.append(self.route_p.copy())
         return res
 
-    def _margin_m(self, route_p: np.ndarray, route_t: np.ndarray, t: float, pos: np.ndarray,
-                  sensed: list[MovingObstacle]) -> float:
-        """Least predicted (miss − safety radius) of the route over the sensed obstacles (< 0: conflict)."""
-        vel = _route_velocity(route_p, route_t, t)
-        params = dataclasses.replace(self.sc.threat, cid_threshold=math.inf, sensing_range_m=math.inf)
-        margin = math.inf
-        for o in sensed:
-            a = assess(o, t, pos, vel, route_p, route_t, params=params,
-                       vehicle_radius_m=self.vehicle_radius_m, clearance_m=self.clearance_m)
-            margin = min(margin, a.miss_m - a.safety_radius_m)
-        return margin
-
     def replan(self, t: float, pos: np.ndarray, sensed: list[MovingObstacle]) -> bool:
-        """Try to replace the route; True when a new route was adopted.
-
-        A candidate is adopted when it keeps every sensed obstacle's safety radius (margin >= 0).
-        When none does, the best candidate is adopted only if it is predicted to be safer than the
-        current route and still clear of contact (miss above the sum of the radii).
-        """
+        """Try to replace the route (:func:`gdgaco_mav.sim.replan.replan_route`); True when adopted."""
         assert self.problem is not None
-        res_m = self.world.terrain.resolution_m
-        spent = 0.0
-        adopted = False
-        best: tuple[float, PlanResult, np.ndarray, np.ndarray] | None = None
-        rest_p, rest_t = route_from(self.route_p, self.route_t, t)
-        current = self._margin_m(rest_p, rest_t, t, pos, sensed)
-        # starts to try: here, then the next waypoint of the current route
-        starts: list[tuple[np.ndarray, float, np.ndarray, np.ndarray]] = [(pos, t, pos[None, :], np.array([t]))]
-        j = int(np.searchsorted(self.route_t, t, side="right"))
-        if j < len(self.route_t) - 1:
-            head_p = np.vstack([pos, self.route_p[j]])
-            head_t = np.array([t, self.route_t[j]])
-            starts.append((self.route_p[j], float(self.route_t[j]), head_p, head_t))
-        v_max = max((o.speed_m_s for o in sensed), default=0.0)
-        for frac in (0.0, 0.5, 1.0):
-            for sp, st, head_p, head_t in starts:
-                margin = frac * 0.5 * res_m * math.sqrt(2.0) * (1.0 + v_max / self.speed_m_s)
-                try:
-                    pb = self.problem.with_start((float(sp[0]), float(sp[1])), start_time_s=st,
-                                                 moving_obstacles=_inflated(sensed, margin))
-                except InvalidProblemError:
-                    continue
-                r = plan(pb, planner=self.planner, params=self.replan_params,
-                         seed=self.seed + 1 + self.n_plans, time_budget_s=self.sc.replan.time_budget_s,
-                         warm_start=self.result if (self.sc.replan.warm_start and self.planner == "gdgaco") else None)
-                self.n_plans += 1
-                spent += r.plan_time_s
-                if not r.ok:
-                    continue
-                rp = np.asarray(r.xyz_m, dtype=float)
-                rt = np.asarray(r.times_s, dtype=float)
-                # join: from where the head ends to the new route's first node at cruise speed
-                lead = float(np.linalg.norm(rp[0] - head_p[-1])) / self.speed_m_s
-                if lead > 0:
-                    new_p = np.vstack([head_p, rp])
-                    new_t = np.concatenate([head_t, rt - rt[0] + head_t[-1] + lead])
-                else:
-                    new_p = np.vstack([head_p[:-1], rp])
-                    new_t = np.concatenate([head_t[:-1], rt - rt[0] + head_t[-1]])
-                keep = np.concatenate([[True], np.diff(new_t) > 1e-9])
-                new_p, new_t = new_p[keep], new_t[keep]
-                m = self._margin_m(new_p, new_t, t, pos, sensed)
-                if m >= 0.0:
-                    best = (m, r, new_p, new_t)
-                    adopted = True
-                    break
-                if best is None or m > best[0]:
-                    best = (m, r, new_p, new_t)
-            if adopted:
-                break
-        # margin = miss − (radii + clearance): contact below −clearance. A safer (if not safe)
-        # route is adopted only when it is predicted to stay out of contact.
-        if not adopted and best is not None and best[0] > current and best[0] > -self.clearance_m:
-            adopted = True
-        if adopted and best is not None:
-            _, r, new_p, new_t = best
-            self.result = r
-            self.route_p, self.route_t = new_p, new_t
-        self.replan_times.append(spent)
+        out = replan_route(self.problem, self.result, now_s=t, position_xyz=pos, route_xyz_m=self.route_p,
+                           route_t_s=self.route_t, sensed=sensed, planner=self.planner, params=self.replan_params,
+                           seed=self.seed + 1 + self.n_plans, warm_start=self.sc.replan.warm_start,
+                           time_budget_s=self.sc.replan.time_budget_s, threat=self.sc.threat,
+                           vehicle_radius_m=self.vehicle_radius_m, clearance_m=self.clearance_m)
+        self.n_plans += out.attempts
+        self.replan_times.append(out.plan_time_s)
         self.last_replan_s = t
-        if adopted:
+        if out.adopted:
+            self.result = out.result
+            self.route_p, self.route_t = out.route_xyz_m, out.route_t_s
             self.replans += 1
             self.trace.routes.append(self.route_p.copy())
             self.trace.replan_xyz_m.append(pos.copy())
-            log.info("t=%.1f s: re-planned around %s (%.3f s planning)", t, ", ".join(o.id for o in sensed), spent)
+            log.info("t=%.1f s: re-planned around %s (margin %.1f m, %.3f s planning)", t,
+                     ", ".join(o.id for o in sensed), out.margin_m, out.plan_time_s)
         else:
             self.failed += 1
-            log.info("t=%.1f s: re-plan failed, keeping the route", t)
-        return adopted
+            log.info("t=%.1f s: re-plan failed (best margin %.1f m), keeping the route", t, out.margin_m)
+        return out.adopted
 
     # moving and measuring -----------------------------------------------------------------
     def advance(self, t0: float, t1: float) -> np.ndarray:
@@ -379,7 +302,7 @@ def run_closed_loop(world: ScenarioWorld, *, planner: str | None = None, seed: i
             L.monitor.update([], t)
             continue
         rest_p, rest_t = route_from(L.route_p, L.route_t, t)
-        vel = _route_velocity(L.route_p, L.route_t, t)
+        vel = route_velocity(L.route_p, L.route_t, t)
         raw = [assess(o, t, pos, vel, rest_p, rest_t, params=sc.threat, vehicle_radius_m=L.vehicle_radius_m,
                       clearance_m=L.clearance_m) for o in sensed]
         before = {a.obstacle_id: L.monitor.level_of(a.obstacle_id) for a in raw}
