@@ -273,6 +273,7 @@ def full_tile(seeds_n: int, tile: str):
     first = plan(p, seed=0)  # pays the cost-to-go (reverse Dijkstra) of this problem
     _cur, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
+    rss_gdgaco = rss()
     t0 = time.perf_counter()
     p._cache.clear()
     p.cost_to_go()
@@ -287,7 +288,7 @@ def full_tile(seeds_n: int, tile: str):
                 first_plan_s=first.plan_time_s, astar_s=ref.plan_time_s, scipy_s=sp_t,
                 scipy_same=math.isclose(sp_cost, ref.history[0][0], rel_tol=1e-9),
                 opt_len_km=ref.length_m / 1e3, summary=s, rss_loaded_mb=rss_loaded, rss_planned_mb=rss_planned,
-                rss_final_mb=rss(), graph_mb=graph_mb, traced_peak_mb=traced_peak / 2 ** 20, cells=len(ref.cells))
+                rss_final_mb=rss(), rss_gdgaco_mb=rss_gdgaco, graph_mb=graph_mb, traced_peak_mb=traced_peak / 2 ** 20, cells=len(ref.cells))
 
 
 def compile_cost(cold: bool = False):
@@ -357,8 +358,9 @@ def main() -> int:
               f"A* {f['astar_s']:.2f} s, scipy dijkstra {f['scipy_s']:.2f} s (same cost: {f['scipy_same']})")
         print(f"  gdgaco first plan on the new problem (cost-to-go included) {f['first_plan_s']:.2f} s")
         print(_fmt("gdgaco default", f["summary"]) + " (later seeds reuse the cached cost-to-go)")
-        print(f"  peak RSS: after loading the tile {f['rss_loaded_mb']:.0f} MB, after build + GDGACO + A* "
-              f"{f['rss_planned_mb']:.0f} MB, after scipy's CSR copy {f['rss_final_mb']:.0f} MB; "
+        print(f"  peak RSS: after loading the tile {f['rss_loaded_mb']:.0f} MB, after build + GDGACO "
+              f"{f['rss_gdgaco_mb']:.0f} MB, + A* {f['rss_planned_mb']:.0f} MB, "
+              f"+ scipy's CSR copy {f['rss_final_mb']:.0f} MB; "
               f"graph arrays {f['graph_mb']:.0f} MB; peak of the planner's own allocations (tracemalloc, "
               f"build_problem + first plan) {f['traced_peak_mb']:.0f} MB")
     print("\nfirst build + plan (100x100) in a fresh process: build_problem, gdgaco, astar (s)")

@@ -153,9 +153,10 @@ def astar(nbr, cost, length, start, goal, h_scale, nx, n_layers, x_min, y_max, r
     ``(parent, g, expanded, rejected)``; ``g[goal]`` is +inf when the goal was not reached.
     """
     n, deg = nbr.shape
+    has_mov = mov.shape[0] > 0
     g = np.full(n, INF)
     f = np.full(n, INF)
-    glen = np.zeros(n)
+    glen = np.zeros(n if has_mov else 1)  # path length, only needed for arrival times
     parent = np.full(n, -1, dtype=np.int32)
     heap = np.empty(n, dtype=np.int32)
     pos = np.full(n, -1, dtype=np.int32)
@@ -165,7 +166,6 @@ def astar(nbr, cost, length, start, goal, h_scale, nx, n_layers, x_min, y_max, r
     size = _heap_push_or_decrease(heap, pos, f, 0, start, h_scale * math.hypot(sx - gx, sy - gy))
     expanded = 0
     rejected = 0
-    has_mov = mov.shape[0] > 0
     while size > 0:
         i, size = _heap_pop(heap, pos, f, size)
         expanded += 1
@@ -179,14 +179,14 @@ def astar(nbr, cost, length, start, goal, h_scale, nx, n_layers, x_min, y_max, r
             cand = gi + cost[i, d]
             if cand < g[j]:
                 jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
-                jl = glen[i] + length[i, d]
                 if has_mov:
+                    jl = glen[i] + length[i, d]
                     t = t0_s + jl / speed_m_s
                     if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
                         rejected += 1
                         continue
+                    glen[j] = jl
                 g[j] = cand
-                glen[j] = jl
                 parent[j] = i
                 size = _heap_push_or_decrease(heap, pos, f, size, j,
                                               cand + h_scale * math.hypot(jx - gx, jy - gy))
