@@ -5,6 +5,7 @@ Run it::
     python -m sitl_tests.mock_autopilot --listen tcp:127.0.0.1:5760 \
         --scenario config/scenarios/taunus_copter_traffic.toml [--autopilot ardupilot|px4] \
         [--speedup N] [--truth OUT.jsonl] [--faults drop_rx=0.2,drop_tx=0.2,nack=3:1,interferer=1]
+    python -m sitl_tests.mock_autopilot --terrain ../shared/data/srtm3/N44W072.hgt --home 44.22,-71.40
 
 or start it from a test (free port, clean shutdown)::
 
@@ -29,7 +30,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -64,8 +65,12 @@ class TruthWriter:
 
 def build_world_core(scenario: str | Path | None, *, autopilot: str = "ardupilot", vehicle: str = "copter",
                      speedup: float = 1.0, ekf_delay_s: float = 2.0, faults: FaultConfig | None = None,
-                     truth_sink: Callable[[dict], None] | None = None, seed: int | None = None) -> AutopilotCore:
-    """An :class:`AutopilotCore` for a scenario file, or for the shipped terrain without one."""
+                     truth_sink: Callable[[dict], None] | None = None, seed: int | None = None,
+                     terrain_files: Sequence[str | Path] | None = None, home: tuple[float, float] | None = None,
+                     margin_m: float = 20000.0) -> AutopilotCore:
+    """An :class:`AutopilotCore` for a scenario file, or without one for DEM files (``terrain_files``,
+    ``margin_m`` around ``home``) or the shipped terrain; ``home`` (lat, lon) defaults to the
+    terrain's centre. A scenario brings its own terrain, vehicle, home (its start) and traffic."""
     faults = faults or FaultConfig()
     if scenario is not None:
         from gdgaco_mav.sim.scenario import load_scenario
@@ -77,10 +82,19 @@ def build_world_core(scenario: str | Path | None, *, autopilot: str = "ardupilot
         from gdgaco_mav.config import load_vehicle
         from gdgaco_mav.geo.dem import load_terrain
 
-        terrain = load_terrain(SAMPLE_TERRAIN)
+        if terrain_files:
+            sg = (home, home) if home is not None else None
+            terrain = load_terrain(list(terrain_files), start_goal=sg, margin_m=margin_m)
+        else:
+            terrain = load_terrain(SAMPLE_TERRAIN)
         profile = load_vehicle(vehicle)
-        x0, y0, x1, y1 = terrain.bounds_local
-        home_xy = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
+        if home is not None:
+            terrain.latlon_to_cell(*home, what="home")  # TerrainBoundsError when outside
+            hx, hy, _ = terrain.frame.to_local(*home)
+            home_xy = (float(hx), float(hy))
+        else:
+            x0, y0, x1, y1 = terrain.bounds_local
+            home_xy = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
         traffic = None
     return build_core(profile=profile, frame=terrain.frame, home_xy=home_xy,
                       ground_height=terrain_ground(terrain), autopilot=autopilot,  # type: ignore[arg-type]
@@ -126,10 +140,12 @@ class MockAutopilot:
     def from_scenario(cls, scenario: str | Path | None, *, listen: str = "tcp:127.0.0.1:0",
                       autopilot: str = "ardupilot", vehicle: str = "copter", speedup: float = 1.0,
                       ekf_delay_s: float = 2.0, faults: FaultConfig | None = None,
-                      truth: str | Path | None = None) -> "MockAutopilot":
+                      truth: str | Path | None = None, terrain_files: Sequence[str | Path] | None = None,
+                      home: tuple[float, float] | None = None, margin_m: float = 20000.0) -> "MockAutopilot":
         writer = TruthWriter(truth) if truth is not None else None
         core = build_world_core(scenario, autopilot=autopilot, vehicle=vehicle, speedup=speedup,
-                                ekf_delay_s=ekf_delay_s, faults=faults, truth_sink=writer)
+                                ekf_delay_s=ekf_delay_s, faults=faults, truth_sink=writer,
+                                terrain_files=terrain_files, home=home, margin_m=margin_m)
         return cls(core, listen=listen, faults=faults, on_close=writer.close if writer else None)
 
     @staticmethod
@@ -309,6 +325,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default=None, help="scenario TOML (docs/scenarios.md)")
     ap.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
     ap.add_argument("--vehicle", default="copter", help="profile when no scenario is given (ugv, copter, path)")
+    ap.add_argument("--terrain", nargs="+", default=None, metavar="DEM",
+                    help="without a scenario: DEM file(s) to fly over (default: the shipped sample)")
+    ap.add_argument("--home", default=None, metavar="LAT,LON", help="without a scenario: home position")
+    ap.add_argument("--margin", type=float, default=20000.0, help="metres of --terrain loaded around home")
     ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall-clock second")
     ap.add_argument("--ekf-delay", type=float, default=5.0, help="seconds before the EKF has an origin")
     ap.add_argument("--truth", default=None, help="write true positions and separations as JSON lines")
@@ -320,9 +340,14 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
         faults = FaultConfig.parse(args.faults)
+        home = None
+        if args.home:
+            lat, _, lon = args.home.partition(",")
+            home = (float(lat), float(lon))
         autopilot = MockAutopilot.from_scenario(
             args.scenario, listen=args.listen, autopilot=args.autopilot, vehicle=args.vehicle,
-            speedup=args.speedup, ekf_delay_s=args.ekf_delay, faults=faults, truth=args.truth)
+            speedup=args.speedup, ekf_delay_s=args.ekf_delay, faults=faults, truth=args.truth,
+            terrain_files=args.terrain, home=home, margin_m=args.margin)
     except (ValueError, OSError) as exc:
         print(f"mock_autopilot: {exc}", file=sys.stderr)
         return 2

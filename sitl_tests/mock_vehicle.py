@@ -1,8 +1,9 @@
 """The simulated vehicle of the fake autopilot: modes, arming, takeoff, AUTO, RTL, battery. No I/O.
 
 Positions are in the local frame of the terrain (x east, y north, z AMSL, metres); the vehicle
-moves kinematically: straight at the profile's cruise speed towards the current target, climbing
-and descending at the profile's rates (multirotor) or following the ground (rover). The battery is
+moves kinematically along the straight line to the current target: a multirotor at the
+profile's cruise speed or slower when the climb/descent rate limits it (the longer of the two
+times), a rover at cruise speed following the ground. The battery is
 drained by the energy models of :mod:`gdgaco_mav.energy.models` (multirotor: hover + climb + drag;
 ground: eq. 5 with the grade under the wheels). ``step(dt_s)`` advances simulated time and returns
 the events (nav items reached, statustexts) for the telemetry layer to send.
@@ -290,22 +291,30 @@ class Vehicle:
         return float(ground_power_w(speed, grade, accel, mass_kg=p.vehicle.mass_kg, params=p.ground_energy))
 
     def _move_towards(self, target: tuple[float, float, float], dt: float) -> None:
+        """Along the straight line to ``target``: a multirotor takes the longer of the horizontal
+        time at cruise speed and the vertical time at its climb/descent rate (as ArduCopter's
+        waypoint controller keeps to the line, and as the planner's edge time assumes)."""
         tx, ty, tz = target
         dx, dy = tx - self.x_m, ty - self.y_m
         dist = math.hypot(dx, dy)
         speed = self.speed_override_m_s or self.profile.vehicle.cruise_speed_m_s
-        step = min(dist, speed * dt)
-        if dist > 1e-9:
-            self.x_m += dx / dist * step
-            self.y_m += dy / dist * step
-        if self.profile.is_air and not self.landed:
-            air = self.profile.air
-            dz = tz - self.z_m
-            rate = air.climb_rate_m_s if dz > 0 else air.descent_rate_m_s
-            self.z_m += math.copysign(min(abs(dz), rate * dt), dz)
-            ground = float(self.ground_height(self.x_m, self.y_m))
-            if self.z_m <= ground + 0.05 and dz < 0:
-                self.z_m = ground
+        if not (self.profile.is_air and not self.landed):
+            step = min(dist, speed * dt)
+            if dist > 1e-9:
+                self.x_m += dx / dist * step
+                self.y_m += dy / dist * step
+            return
+        air = self.profile.air
+        dz = tz - self.z_m
+        rate = air.climb_rate_m_s if dz > 0 else air.descent_rate_m_s
+        t_needed = max(dist / speed, abs(dz) / rate)
+        frac = 1.0 if t_needed <= dt else dt / t_needed
+        self.x_m += dx * frac
+        self.y_m += dy * frac
+        self.z_m += dz * frac
+        ground = float(self.ground_height(self.x_m, self.y_m))
+        if self.z_m <= ground + 0.05 and dz < 0:
+            self.z_m = ground
 
     # --- targets per mode --------------------------------------------------------------------
     def _target(self) -> tuple[float, float, float] | None:
