@@ -63,5 +63,5 @@ def test_shipped_copter_mission__uploads_with_the_command_and_flies_above_the_te
     # the planner used: it stays (almost) as high above the terrain as the report promises
     assert min_agl >= report["min_agl_m"] - 2.5, min_agl  # measured 19.5 m vs 20.9 m planned
     energy = cruise[-1]["energy_used_j"] - cruise[0]["energy_used_j"]
-    # same power model, same straight segments: the planner's estimate holds (measured 435 vs 436 kJ)
+    # same power model, same straight segments: the planner's estimate holds (431 kJ after the climb, 436 kJ planned)
     assert abs(energy - report["energy_j"]) / report["energy_j"] < 0.05, (energy, report["energy_j"])
