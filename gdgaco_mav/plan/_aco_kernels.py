@@ -288,15 +288,24 @@ def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, dec
 
 
 @njit(cache=True)
-def materialise(tau, last, it, decay, tau_min, out):
+def materialise(tau, last, it, decay, tau_min, out, tau_max=INF):
     """Write the pheromone of every edge as of the end of iteration ``it`` into ``out`` (may be
-    ``tau`` itself)."""
+    ``tau`` itself). ``tau_max`` (an upper bound of every stored value) lets rows that have
+    decayed below ``tau_min`` be filled without being read."""
     n, deg = tau.shape
     for i in range(n):
         f = decay[it - last[i]]
-        for d in range(deg):
-            v = tau[i, d] * f
-            out[i, d] = v if v > tau_min else tau_min
+        if f * tau_max <= tau_min:
+            for d in range(deg):
+                out[i, d] = tau_min
+        elif f == 1.0:
+            for d in range(deg):
+                v = tau[i, d]
+                out[i, d] = v if v > tau_min else tau_min
+        else:
+            for d in range(deg):
+                v = tau[i, d] * f
+                out[i, d] = v if v > tau_min else tau_min
         last[i] = it
 
 

@@ -40,7 +40,7 @@ def _initial_pheromone(problem: Problem, params: PlannerParams, warm, tau_min: f
     shape = problem.nbr.shape
     if warm is not None and warm.pheromone is not None:
         if warm.pheromone.shape == shape:
-            return np.clip(warm.pheromone.astype(np.float32), tau_min, tau_max)
+            return np.clip(warm.pheromone, tau_min, tau_max, out=np.empty(shape, dtype=np.float32))
         log.warning("warm start ignored: pheromone shape %s does not match the graph %s",
                     warm.pheromone.shape, shape)
     return np.full(shape, params.tau0, dtype=np.float32)
@@ -145,7 +145,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
         if elapsed >= time_budget_s:
             stop = "time"
             break
-    ak.materialise(tau, last, it, decay, tau_min, tau)  # in place: tau is not used after this
+    ak.materialise(tau, last, it, decay, tau_min, tau, min(tau_max, 3.4e38))  # in place: tau is done
     pheromone = tau
     elapsed = time.perf_counter() - t_start
     log.debug("gdgaco: %d iterations, stop=%s, best=%.3f, bound=%.3f", it, stop, best_cost, lower_bound)

@@ -205,6 +205,16 @@ def test_lazy_evaporation__equals_eager_evaporation_over_iterations():
         if it > 2:
             eager[1] = np.maximum(eager[1] * (1 - rho), tau_min)
     np.testing.assert_allclose(got, eager, rtol=1e-6)
+    # with an upper bound of the stored values, fully decayed rows are filled without being read
+    bounded = np.empty_like(tau)
+    ak.materialise(tau, np.array([0, 2], np.int32), 5, decay, tau_min, bounded, 3.0)
+    np.testing.assert_allclose(bounded, eager, rtol=1e-6)
+    many = np.full((3, 2), 3.0, np.float32)
+    out = np.empty_like(many)
+    ak.materialise(many, np.array([0, 9, 10], np.int32), 10, 0.5 ** np.arange(12), tau_min, out, 3.0)
+    np.testing.assert_allclose(out[0], tau_min)  # 3 * 0.5**10 < tau_min: filled
+    np.testing.assert_allclose(out[1], 1.5)
+    np.testing.assert_allclose(out[2], 3.0)
 
 
 def test_sigmoid_gain__eq_19_bounds():
