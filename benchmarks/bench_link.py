@@ -93,19 +93,20 @@ def main() -> int:
     ap.add_argument("--lossy-uploads", type=int, default=15)
     args = ap.parse_args()
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} cores (shared: figures are upper bounds)")
+    from gdgaco_mav.config import LinkParams
+
+    spec = LinkParams(adaptive_item_timeout=False)  # fixed 1.5 s / 0.25 s as the MAVLink spec says
     with fake_autopilot() as url:
         report("50 items, loopback TCP, no loss, defaults", *timed_uploads(url, 50, args.uploads))
+        report("50 items, loopback TCP, no loss, fixed spec timeouts",
+               *timed_uploads(url, 50, args.uploads, params=spec))
     lossy = "drop_rx=0.2,drop_tx=0.2,seed=11"
     with fake_autopilot(lossy) as url:
-        report("50 items, 20% loss, item timeout 0.25 s (spec), retries 15",
-               *timed_uploads(url, 50, args.lossy_uploads, retries=15))
-        report("50 items, 20% loss, item timeout 0.05 s fixed, retries 15",
-               *timed_uploads(url, 50, args.lossy_uploads, retries=15, item_timeout_s=0.05))
-        from gdgaco_mav.config import LinkParams
-
-        adaptive = LinkParams(retries=15, adaptive_item_timeout=True, min_item_timeout_s=0.02)
-        report("50 items, 20% loss, adaptive item timeout (>= 20 ms), retries 15",
-               *timed_uploads(url, 50, args.lossy_uploads, params=adaptive))
+        report("50 items, 20% loss, defaults (adaptive, retries 5)", *timed_uploads(url, 50, args.lossy_uploads))
+        report("50 items, 20% loss, fixed spec timeouts 0.25 s, retries 15",
+               *timed_uploads(url, 50, args.lossy_uploads, params=spec, retries=15))
+        report("50 items, 20% loss, fixed 0.05 s item timeout, retries 15",
+               *timed_uploads(url, 50, args.lossy_uploads, params=spec, retries=15, item_timeout_s=0.05))
     return 0
 
 
