@@ -75,26 +75,20 @@ def _lossy_uploads(ap, n_uploads: int, n_route: int, failures: list, done: list)
 
 
 @pytest.mark.slow
-def test_lossy_link__50_uploads_at_20_percent_loss_all_succeed_and_read_back_equal(start_autopilot):
-    """50 uploads (each verified by read-back) at 20 % loss each way, over 5 links of 10 in a row.
-
-    Five fake autopilots with their own seeds run side by side only to keep the wall time down:
-    on each link the 10 uploads follow one another, and every one of the 50 must succeed.
-    """
-    links, per_link = 5, 10
-    aps = [start_autopilot(faults=FaultConfig(drop_rx=0.2, drop_tx=0.2, seed=100 + i)) for i in range(links)]
+def test_lossy_link__50_uploads_in_a_row_at_20_percent_loss_all_succeed_and_read_back_equal(start_autopilot):
+    """50 uploads of 10 items, one after the other on one link, at 20 % loss each way
+    (``drop_rx = drop_tx = 0.2``): every one succeeds, is verified by read-back and is what the
+    fake stores."""
+    ap = start_autopilot(faults=FaultConfig(drop_rx=0.2, drop_tx=0.2, seed=100))
     failures: list = []
     done: list = []
-    threads = [threading.Thread(target=_lossy_uploads, args=(ap, per_link, 2, failures, done)) for ap in aps]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=150)
-    assert not any(t.is_alive() for t in threads)
+    worker = threading.Thread(target=_lossy_uploads, args=(ap, 50, 9, failures, done))
+    worker.start()
+    worker.join(timeout=150)
+    assert not worker.is_alive()
     assert failures == []
-    assert len(done) == links * per_link
-    dropped = sum(ap.wire.stats["dropped_tx"] + ap.wire.stats["dropped_rx"] for ap in aps)
-    assert dropped > 50  # the loss was really there
+    assert done == list(range(50))
+    assert ap.wire.stats["dropped_tx"] + ap.wire.stats["dropped_rx"] > 100  # the loss was really there
 
 
 def test_partial_write_and_set_current_with_the_client(start_autopilot):
