@@ -176,7 +176,7 @@ def air_bench(seeds):
     t0 = time.perf_counter()
     p = build_problem(t, copter, xy(3, 3), xy(96, 96), obstacles=obstacles)
     build_s = time.perf_counter() - t0
-    mem_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.length_m, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
+    mem_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
     ref = plan(p, planner="astar")
     rows = _runs(p, p.params, seeds, ref)
     s = _summary(rows)
@@ -278,7 +278,7 @@ def full_tile(seeds_n: int, tile: str):
     p._cache.clear()
     p.cost_to_go()
     h_s = time.perf_counter() - t0
-    graph_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.length_m, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
+    graph_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
     ref = plan(p, planner="astar")
     rows = _runs(p, PlannerParams(), list(range(seeds_n)), ref)
     rss_planned = rss()

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from gdgaco_mav.plan._graph_kernels import moving_signed_distance, node_xy
+from gdgaco_mav.plan._graph_kernels import edge_length, moving_signed_distance, node_xy
 
 INF = math.inf
 
@@ -79,7 +79,7 @@ def progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node
 
 
 @njit(cache=True)
-def construct_ants(nbr, cost, length, energy, deg_count, h, tau, last, it, decay, tau_min,
+def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay, tau_min,
                    start, goal, mode, alpha, beta, nx, n_layers, x_min, y_max, res, node_z,
                    mov, sep_m, speed_m_s, t0_s, rng_state, stamp, stamp0,
                    trails, trail_dirs, trail_len, reached, ant_cost, ant_len, ant_energy):
@@ -117,7 +117,7 @@ def construct_ants(nbr, cost, length, energy, deg_count, h, tau, last, it, decay
                     continue
                 if has_mov:
                     jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
-                    t = t0_s + (l_acc + length[cur, d]) / speed_m_s
+                    t = t0_s + (l_acc + edge_length(planar, node_z, cur, j, d)) / speed_m_s
                     if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
                         continue
                 if j == goal:
@@ -130,7 +130,7 @@ def construct_ants(nbr, cost, length, energy, deg_count, h, tau, last, it, decay
                 if mode == MODE_DEFAULT:
                     eta = 1.0 / (2.0 * cost[cur, d] + h[j] - h[cur] + 1e-12)
                 else:
-                    eta = 1.0 / length[cur, d]
+                    eta = 1.0 / edge_length(planar, node_z, cur, j, d)
                 ta = tau[cur, d] * fdecay  # as of the end of iteration it - 1 (lazy evaporation)
                 if ta < tau_min:
                     ta = tau_min
@@ -154,7 +154,7 @@ def construct_ants(nbr, cost, length, energy, deg_count, h, tau, last, it, decay
             j = nbr[cur, pick]
             trail_dirs[k, nsteps] = pick
             c_acc += cost[cur, pick]
-            l_acc += length[cur, pick]
+            l_acc += edge_length(planar, node_z, cur, j, pick)
             e_acc += energy[cur, pick]
             nsteps += 1
             trails[k, nsteps] = j
@@ -184,7 +184,7 @@ def _touch(tau, last, i, it, decay, tau_min, rho):
 
 
 @njit(cache=True)
-def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, decay, tau_min, tau_max,
+def update_pheromone(nbr, cost, planar, energy, h, clearance, tau, last, it, decay, tau_min, tau_max,
                      rho, lam, gain_on, mode, trails, trail_dirs, trail_len, reached, ant_cost,
                      quality_ref, d_ref, e_ref, sep_m, obs_weight, nx, n_layers, x_min, y_max, res,
                      node_z, goal_xyz, goal, elite_trail, elite_dirs, elite_len, elite_weight, visits):
@@ -235,7 +235,7 @@ def update_pheromone(nbr, cost, length, energy, h, clearance, tau, last, it, dec
             obs_term = 1.0 if not cl < INF else cl / (cl + sep_m)
             e = energy[i, d]
             e_term = e_ref / e if e > 0.0 else 1.0
-            tau[i, d] += q * (d_ref / length[i, d] + e_term + obs_term) / 3.0
+            tau[i, d] += q * (d_ref / edge_length(planar, node_z, i, nbr[i, d], d) + e_term + obs_term) / 3.0
     # gain eq. 18-21 on every ant's trail: a node passed by c ants gets c times its gain, computed
     # once (the gain of a node does not depend on the ant)
     if gain_on:
@@ -310,7 +310,7 @@ def materialise(tau, last, it, decay, tau_min, out, tau_max=INF):
 
 
 @njit(cache=True)
-def tail_repair(nbr, cost, length, h, trail, m, goal, mov, sep_m, speed_m_s, t0_s, nx, n_layers, x_min, y_max,
+def tail_repair(nbr, cost, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_s, nx, n_layers, x_min, y_max,
                 res, node_z, stamp, stamp_id, out):
     """Local search on one ant's path (``trail[:m]``, start to goal) around moving obstacles.
 
@@ -342,7 +342,7 @@ def tail_repair(nbr, cost, length, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
             for d in range(deg):
                 if nbr[i, d] == trail[k]:
                     pre_c += cost[i, d]
-                    pre_l += length[i, d]
+                    pre_l += edge_length(planar, node_z, i, trail[k], d)
                     break
         if pre_c + h[trail[k]] >= best_total:
             continue
@@ -374,7 +374,7 @@ def tail_repair(nbr, cost, length, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
                     continue
                 if v < best_v:
                     jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
-                    t = t0_s + (l_acc + length[cur, d]) / speed_m_s
+                    t = t0_s + (l_acc + edge_length(planar, node_z, cur, j, d)) / speed_m_s
                     if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
                         continue
                     best_v = v
@@ -386,7 +386,7 @@ def tail_repair(nbr, cost, length, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
                 met = True
             j = nbr[cur, pick]
             c_acc += cost[cur, pick]
-            l_acc += length[cur, pick]
+            l_acc += edge_length(planar, node_z, cur, j, pick)
             stamp[j] = sid
             work[n_w] = j
             n_w += 1

@@ -56,7 +56,7 @@ def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, che
 
 
 @njit(cache=True)
-def edge_cost(nbr, length_t, energy32, phi, has_phi, g1, g2, w, e_ref, cost, length32, first):
+def edge_cost(nbr, length_t, energy32, phi, has_phi, g1, g2, w, e_ref, cost, first):
     """``c = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` (+inf where there is no edge),
     for the nodes ``first .. first + length_t.shape[1] - 1``."""
     n_dirs = nbr.shape[1]
@@ -65,7 +65,6 @@ def edge_cost(nbr, length_t, energy32, phi, has_phi, g1, g2, w, e_ref, cost, len
             j = nbr[i, d]
             ln = length_t[d, i - first]
             en = energy32[i, d]
-            length32[i, d] = ln
             if j < 0:
                 cost[i, d] = np.inf
                 continue

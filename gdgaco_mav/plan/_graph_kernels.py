@@ -93,6 +93,14 @@ def node_xy(i, nx, n_layers, x_min, y_max, res):
     return x_min + (c + 0.5) * res, y_max - (r + 0.5) * res
 
 
+@njit(cache=True, inline="always")
+def edge_length(planar, node_z, i, j, d):
+    """Surface / flight length of edge (i, d) → j (eq. 3): ``sqrt(planar[d]² + (z_j − z_i)²)``."""
+    dz = node_z[j] - node_z[i]
+    p = planar[d]
+    return math.sqrt(p * p + dz * dz)
+
+
 @njit(cache=True)
 def moving_signed_distance(mov, t, x, y, z):
     """Smallest signed distance (m) from (x, y, z) to the moving obstacles at time ``t``."""
@@ -144,7 +152,7 @@ def cost_to_go(nbr, cost, opp, goal):
 
 # --- A* with time-aware moving obstacles -----------------------------------------------------
 @njit(cache=True)
-def astar(nbr, cost, length, start, goal, h_scale, nx, n_layers, x_min, y_max, res, node_z,
+def astar(nbr, cost, planar, start, goal, h_scale, nx, n_layers, x_min, y_max, res, node_z,
           mov, sep_m, speed_m_s, t0_s):
     """A* from ``start`` to ``goal``; heuristic ``h_scale`` × planar distance (admissible).
 
@@ -180,7 +188,7 @@ def astar(nbr, cost, length, start, goal, h_scale, nx, n_layers, x_min, y_max, r
             if cand < g[j]:
                 jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
                 if has_mov:
-                    jl = glen[i] + length[i, d]
+                    jl = glen[i] + edge_length(planar, node_z, i, j, d)
                     t = t0_s + jl / speed_m_s
                     if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
                         rejected += 1

@@ -101,7 +101,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     it = 0
     stop = "iterations"
     for it in range(1, params.iterations + 1):
-        gk_args = (problem.nbr, problem.cost, problem.length_m, problem.energy_j, problem.deg_count, h,
+        gk_args = (problem.nbr, problem.cost, problem.planar_m, problem.energy_j, problem.deg_count, h,
                    tau, last, it, decay, tau_min, problem.start, problem.goal, eta_mode, params.alpha, params.beta,
                    nx, problem.n_layers, t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m,
                    problem.moving, problem.separation_m, problem.speed_m_s, problem.start_time_s,
@@ -116,7 +116,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
             cand_cost, cand = float(costs[k]), trails[k, :m]
             if local_search:
                 got, got_cost = ak.tail_repair(
-                    problem.nbr, problem.cost, problem.length_m, h, trails[k], m, problem.goal, problem.moving,
+                    problem.nbr, problem.cost, problem.planar_m, h, trails[k], m, problem.goal, problem.moving,
                     problem.separation_m, problem.speed_m_s, problem.start_time_s, nx, problem.n_layers,
                     t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m, repair_stamp, repair_id, repair_out)
                 repair_id += m
@@ -127,7 +127,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
                 best_trail = cand.astype(np.int32)
                 best_dirs = gk.path_edges(problem.nbr, cand.astype(np.int64)).astype(np.int32)
                 improved = True
-        ak.update_pheromone(problem.nbr, problem.cost, problem.length_m, problem.energy_j, h, problem.clearance_m,
+        ak.update_pheromone(problem.nbr, problem.cost, problem.planar_m, problem.energy_j, h, problem.clearance_m,
                             tau, last, it, decay, tau_min, tau_max, params.rho, params.gain_lambda, params.gain,
                             mode, trails, trail_dirs, trail_len, reached, ant_cost, lower_bound, d_ref, e_ref,
                             problem.separation_m, obs_weight, nx, problem.n_layers, t.x_min_m, t.y_max_m,

@@ -83,7 +83,7 @@ class Problem:
     start_time_s: float
     nbr: np.ndarray = field(repr=False)  #: (n, D) int32 neighbour node id or -1
     cost: np.ndarray = field(repr=False)  #: (n, D) float32 edge objective, +inf where no edge
-    length_m: np.ndarray = field(repr=False)  #: (n, D) float32 surface/flight length (eq. 3)
+    planar_m: np.ndarray = field(repr=False)  #: (D,) planar run of each direction (eq. 1)
     energy_j: np.ndarray = field(repr=False)  #: (n, D) float32 edge energy (eq. 9)
     opp: np.ndarray = field(repr=False)  #: (D,) index of the opposite direction
     dirs: np.ndarray = field(repr=False)  #: (D, 3) offsets (drow, dcol, dlayer)
@@ -98,6 +98,24 @@ class Problem:
     speed_m_s: float = 1.0  #: cruise speed
     e_ref_j_m: float = 1.0  #: energy per metre on the flat / level at cruise speed
     _cache: dict = field(default_factory=dict, repr=False)  #: cost-to-go fields per goal
+
+    # --- edge lengths (eq. 3), computed from the node heights rather than stored -------------
+    def edge_lengths(self, nodes: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Surface/flight length (m) of the edges (node, direction); eq. 3."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        dirs = np.asarray(dirs, dtype=np.int64)
+        j = self.nbr[nodes, dirs]
+        dz = np.where(j >= 0, self.node_z_m[np.maximum(j, 0)] - self.node_z_m[nodes], 0.0)
+        return np.sqrt(self.planar_m[dirs] ** 2 + dz ** 2)
+
+    @property
+    def length_m(self) -> np.ndarray:
+        """(n, D) float64 length of every edge slot (planar run where there is no edge); built on
+        each access (about 8 bytes per slot), for tests and reports, not for the planners."""
+        n, n_dirs = self.nbr.shape
+        nodes = np.repeat(np.arange(n), n_dirs)
+        dirs = np.tile(np.arange(n_dirs), n)
+        return self.edge_lengths(nodes, dirs).reshape(n, n_dirs)
 
     # --- shape helpers ----------------------------------------------------------------------
     @property
@@ -272,7 +290,6 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     speed = float(veh.cruise_speed_m_s)
     nbr = np.empty((n, n_dirs), dtype=np.int32)
     cost = np.empty((n, n_dirs), dtype=np.float32)
-    length32 = np.empty((n, n_dirs), dtype=np.float32)
     energy32 = np.empty((n, n_dirs), dtype=np.float32)
     phi = (np.where(np.isfinite(clearance), np.minimum(1.0, sep / np.maximum(clearance, 1e-9)), 0.0)
            if static else np.zeros(1))
@@ -303,7 +320,7 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
             else:
                 energy32[a:b, d] = ground_edge_energy_j(length_t[d], np.arctan2(dz_t[d], planar), **gp)
         bk.edge_cost(nbr, length_t, energy32, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
-                     cost, length32, a)
+                     cost, a)
     deg_count = (nbr >= 0).sum(axis=1).astype(np.int32)
 
     start = _node_for(terrain, profile, layers, start_xy, "start_xy")
@@ -312,7 +329,8 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         terrain=terrain, profile=profile, params=params, kind="air" if profile.is_air else "ground",
         n_layers=n_layers, layers_agl_m=layers, start=start, goal=goal,
         start_xy=(float(start_xy[0]), float(start_xy[1])), goal_xy=(float(goal_xy[0]), float(goal_xy[1])),
-        start_time_s=float(start_time_s), nbr=nbr, cost=cost, length_m=length32, energy_j=energy32,
+        start_time_s=float(start_time_s), nbr=nbr, cost=cost, energy_j=energy32,
+        planar_m=res * np.hypot(dirs[:, 0], dirs[:, 1]).astype(np.float64),
         opp=_opposites(dirs), dirs=dirs, deg_count=deg_count, node_z_m=node_z,
         clearance_m=clearance, traversable=traversable, static_obstacles=static,
         moving_obstacles=moving, moving=_moving_array(moving), separation_m=sep, speed_m_s=speed,

@@ -84,7 +84,7 @@ def path_result(problem, nodes: np.ndarray, *, status: PlanStatus, planner: str,
     dirs = gk.path_edges(problem.nbr, nodes)
     if (dirs < 0).any():
         raise AssertionError("planner produced a path with a step that is not an edge")  # a bug
-    seg_len = problem.length_m[nodes[:-1], dirs].astype(np.float64)
+    seg_len = problem.edge_lengths(nodes[:-1], dirs)
     seg_e = problem.energy_j[nodes[:-1], dirs].astype(np.float64)
     cum = np.concatenate([[0.0], np.cumsum(seg_len)])
     times = problem.start_time_s + cum / problem.speed_m_s

@@ -36,6 +36,7 @@ def node_xy(p, i):
 
 def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
     """Eq. 22 written out: weights over allowed unvisited neighbours, roulette wheel."""
+    lengths = p.length_m
     out = []
     for _ in range(n_ants):
         cur, visited, trail, l_acc, c_acc = p.start, {p.start}, [p.start], 0.0, 0.0
@@ -49,7 +50,7 @@ def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
                     continue
                 if len(p.moving_obstacles):
                     x, y, z = node_xy(p, j)
-                    t = p.start_time_s + (l_acc + float(p.length_m[cur, d])) / p.speed_m_s
+                    t = p.start_time_s + (l_acc + float(lengths[cur, d])) / p.speed_m_s
                     if min(float(o.signed_distance_at(t, x, y, z)) for o in p.moving_obstacles) < p.separation_m:
                         weights.append(0.0)
                         continue
@@ -61,7 +62,7 @@ def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
                 if mode == ak.MODE_DEFAULT:
                     eta = 1.0 / (2.0 * p.cost[cur, d] + h[j] - h[cur] + 1e-12)
                 else:
-                    eta = 1.0 / float(p.length_m[cur, d])
+                    eta = 1.0 / float(lengths[cur, d])
                 weights.append(float(tau[cur, d]) ** alpha * eta ** beta * nfac)
             total = sum(weights)
             if total <= 0:
@@ -75,7 +76,7 @@ def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
                     if u < acc:
                         break
             c_acc += p.cost[cur, pick]
-            l_acc += float(p.length_m[cur, pick])
+            l_acc += float(lengths[cur, pick])
             cur = int(p.nbr[cur, pick])
             trail.append(cur)
             visited.add(cur)
@@ -108,6 +109,7 @@ def slow_progress(p, h, i, mode, obs_weight):
 def slow_update(p, h, tau, ants, mode, rho, lam, tau_min, tau_max, lower_bound, d_ref, e_ref, obs_weight,
                 elite, elite_weight):
     """Eager eq. 20 on every edge: evaporate, deposit eq. 25 (normalised), gain, clamp."""
+    lengths = p.length_m
     tau = tau.astype(np.float64) * (1.0 - rho)
     n_ants = len(ants)
     deposits = [(trail, (min(1.0, lower_bound / cost) / n_ants) if mode == ak.MODE_DEFAULT else 1.0)
@@ -119,7 +121,7 @@ def slow_update(p, h, tau, ants, mode, rho, lam, tau_min, tau_max, lower_bound, 
             d = int(np.flatnonzero(p.nbr[i] == j)[0])
             cl = p.clearance_m[i]
             obs = 1.0 if not cl < math.inf else cl / (cl + p.separation_m)
-            tau[i, d] += q * (d_ref / float(p.length_m[i, d]) + e_ref / float(p.energy_j[i, d]) + obs) / 3.0
+            tau[i, d] += q * (d_ref / float(lengths[i, d]) + e_ref / float(p.energy_j[i, d]) + obs) / 3.0
     for trail, _ok, _c in ants:
         for i in trail:
             if i == p.goal:
@@ -150,14 +152,14 @@ def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_m
     reached = np.zeros(n_ants, np.bool_)
     costs, lens, ens = np.zeros(n_ants), np.zeros(n_ants), np.zeros(n_ants)
     rng_state = np.array([state], dtype=np.uint64)
-    ak.construct_ants(p.nbr, p.cost, p.length_m, p.energy_j, p.deg_count, h, tau, last, it, decay, tau_min,
+    ak.construct_ants(p.nbr, p.cost, p.planar_m, p.energy_j, p.deg_count, h, tau, last, it, decay, tau_min,
                       p.start, p.goal, mode, alpha, beta, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m,
                       p.node_z_m, p.moving, p.separation_m, p.speed_m_s, p.start_time_s, rng_state,
                       np.zeros(n, np.int32), 1, trails, dirs, tl, reached, costs, lens, ens)
     goal_xyz = node_xy(p, p.goal)
     el = np.array(elite if elite is not None else [], np.int32)
     el_dirs = np.array([int(np.flatnonzero(p.nbr[i] == j)[0]) for i, j in zip(el[:-1], el[1:])], np.int32)
-    ak.update_pheromone(p.nbr, p.cost, p.length_m, p.energy_j, h, p.clearance_m, tau, last, it, decay, tau_min,
+    ak.update_pheromone(p.nbr, p.cost, p.planar_m, p.energy_j, h, p.clearance_m, tau, last, it, decay, tau_min,
                         tau_max, rho, lam, True, mode, trails, dirs, tl, reached, costs, lower_bound, d_ref, e_ref,
                         p.separation_m, obs_weight, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m,
                         goal_xyz, p.goal, el, el_dirs, len(el), elite_weight, np.zeros(n, np.int32))
@@ -252,26 +254,27 @@ def slow_tail_repair(p, h, trail):
         x, y, z = node_xy(p, j)
         return min(float(o.signed_distance_at(t, x, y, z)) for o in p.moving_obstacles) < p.separation_m
 
+    lengths = p.length_m
     best_cost = sum(p.cost[i, edge(i, j)] for i, j in zip(trail[:-1], trail[1:]))
     best = None
     for k in range(len(trail) - 1):
         path = list(trail[:k + 1])
         c = sum(p.cost[i, edge(i, j)] for i, j in zip(path[:-1], path[1:]))
-        length = sum(float(p.length_m[i, edge(i, j)]) for i, j in zip(path[:-1], path[1:]))
+        length = sum(float(lengths[i, edge(i, j)]) for i, j in zip(path[:-1], path[1:]))
         ok = True
         while path[-1] != p.goal:
             cur = path[-1]
             options = []
             for d in range(p.nbr.shape[1]):
                 j = int(p.nbr[cur, d])
-                if j >= 0 and j not in path and not blocked(j, p.start_time_s + (length + float(p.length_m[cur, d])) / p.speed_m_s):
+                if j >= 0 and j not in path and not blocked(j, p.start_time_s + (length + float(lengths[cur, d])) / p.speed_m_s):
                     options.append((p.cost[cur, d] + h[j], d, j))
             if not options or len(path) > 500:
                 ok = False
                 break
             _v, d, j = min(options)
             c += p.cost[cur, d]
-            length += float(p.length_m[cur, d])
+            length += float(lengths[cur, d])
             path.append(j)
         if ok and c < best_cost * (1 - 1e-12):
             best_cost, best = c, path
@@ -288,7 +291,7 @@ def test_tail_repair__finds_the_cheapest_greedy_completion_around_a_moving_obsta
     assert r.ok
     trail = np.array([p.node_of(*c) for c in r.cells], dtype=np.int32)
     out = np.zeros(p.n_nodes, dtype=np.int64)
-    got, got_cost = ak.tail_repair(p.nbr, p.cost, p.length_m, h, trail, len(trail), p.goal, p.moving,
+    got, got_cost = ak.tail_repair(p.nbr, p.cost, p.planar_m, h, trail, len(trail), p.goal, p.moving,
                                    p.separation_m, p.speed_m_s, p.start_time_s, 20, 1, t.x_min_m, t.y_max_m,
                                    t.resolution_m, p.node_z_m, np.zeros(p.n_nodes, np.int32), 0, out)
     ref, ref_cost = slow_tail_repair(p, h, trail.tolist())
@@ -296,7 +299,8 @@ def test_tail_repair__finds_the_cheapest_greedy_completion_around_a_moving_obsta
     assert got > 0 and got_cost == pytest.approx(ref_cost, rel=1e-9)
     assert out[:got].tolist() == ref
     assert got_cost < r.history[-1][0]
-    steps = [float(p.length_m[i, np.flatnonzero(p.nbr[i] == j)[0]]) for i, j in zip(ref[:-1], ref[1:])]
+    lengths = p.length_m
+    steps = [float(lengths[i, np.flatnonzero(p.nbr[i] == j)[0]]) for i, j in zip(ref[:-1], ref[1:])]
     times = p.start_time_s + np.concatenate([[0.0], np.cumsum(steps)]) / p.speed_m_s
     xyz = p.xyz_of(np.array(ref))
     assert mov.signed_distance_at(times, xyz[:, 0], xyz[:, 1], xyz[:, 2]).min() >= p.separation_m

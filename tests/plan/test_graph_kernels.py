@@ -117,7 +117,7 @@ def test_moving_signed_distance__matches_the_world_obstacle(height):
 def test_trace_path_and_path_edges__round_trip(hills_terrain, xy_of, ugv):
     t = hills_terrain(12, seed=2)
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 11, 5))
-    parent, g, _, _ = gk.astar(p.nbr, p.cost, p.length_m, p.start, p.goal, heuristic_scale(p), 12, 1,
+    parent, g, _, _ = gk.astar(p.nbr, p.cost, p.planar_m, p.start, p.goal, heuristic_scale(p), 12, 1,
                                t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m, p.moving, 0.0, 1.0, 0.0)
     nodes = gk.trace_path(parent, p.start, p.goal)
     dirs = gk.path_edges(p.nbr, nodes)

@@ -19,13 +19,14 @@ def test_ground_edges__length_is_surface_distance_and_energy_from_the_model(terr
     z = np.array([[0.0, 3.0, 0.0], [1.0, 2.0, 4.0], [0.0, 0.0, 0.0]])
     t = terrain_of(z, res=30.0)
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 2, 2))
+    lengths = p.length_m
     i = p.node_of(1, 1)
     for d, (dr, dc, _) in enumerate(GROUND_DIRS.tolist()):
         j = p.node_of(1 + dr, 1 + dc)
         assert p.nbr[i, d] == j
         planar = 30.0 * math.hypot(dr, dc)
         dz = z[1 + dr, 1 + dc] - z[1, 1]
-        assert p.length_m[i, d] == pytest.approx(math.sqrt(planar ** 2 + dz ** 2), rel=1e-6)
+        assert lengths[i, d] == pytest.approx(math.sqrt(planar ** 2 + dz ** 2), rel=1e-6)
         e = ground_edge_energy_j(math.sqrt(planar ** 2 + dz ** 2), math.atan2(dz, planar), speed_m_s=1.5,
                                  mass_kg=ugv.vehicle.mass_kg, params=ugv.ground_energy)
         assert p.energy_j[i, d] == pytest.approx(e, rel=1e-5)
@@ -144,6 +145,7 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
     cyl = Cylinder(x_m=100.0, y_m=110.0, radius_m=20.0, z_min_m=0.0, z_max_m=170.0)
     p = build_problem(t, profile, xy_of(t, 0, 0), xy_of(t, 6, 6), obstacles=[cyl])
     z, res, L = t.elevation_m.astype(float), t.resolution_m, p.n_layers
+    lengths = p.length_m
     sep = profile.vehicle.radius_m + profile.vehicle.clearance_m
     for r in range(7):
         for c in range(7):
@@ -161,7 +163,7 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
                     if ok:
                         dz = p.node_z_m[j] - p.node_z_m[i]
                         d_ij = math.sqrt((res * math.hypot(dr, dc)) ** 2 + dz ** 2)
-                        assert p.length_m[i, d] == pytest.approx(d_ij, rel=1e-6)
+                        assert lengths[i, d] == pytest.approx(d_ij, rel=1e-6)
                         if profile.is_air:
                             a = profile.air
                             e = multirotor_edge_energy_j(res * math.hypot(dr, dc), dz, speed_m_s=8.0,
