@@ -7,15 +7,15 @@ scenario's speed mode), and every ``tick_s``:
 1. the vehicle advances along its route; separations to every obstacle are sampled on the way
    (``substeps`` points per tick) and a collision is counted when one drops below zero (surface
    to surface, i.e. centre distance below the sum of the radii);
-2. the moving obstacles within ``sensing_range_m`` are sensed (position and velocity, the
-   constant-velocity prediction of :mod:`gdgaco_mav.world.threat`);
-3. each sensed obstacle is assessed against the remaining route; when one is a current threat
-   (``act``) and re-planning is on and ``min_interval_s`` has passed, the planner re-plans from
-   the current position with the sensed obstacles, warm-started from the previous result's
-   pheromone. The new route replaces the old one only if it passes its own check (no conflict
-   with any sensed obstacle's prediction); otherwise the obstacles are inflated by the distance
-   a node check can miss between two arrival times and the planner is asked again; if that
-   fails too the old route is kept and the failure counted.
+2. the moving obstacles within ``sensing_range_m`` are sensed (position and velocity, then the
+   constant-velocity prediction) — their true state, or with ``sensing="adsb"`` quantised
+   ADS-B reports of them through a :class:`~gdgaco_mav.world.traffic.TrafficTable`;
+3. each sensed obstacle is assessed against the remaining route
+   (:func:`gdgaco_mav.world.threat.assess`); when one is a current threat (``act``) and
+   re-planning is on and ``min_interval_s`` has passed, :func:`gdgaco_mav.sim.replan.replan_route`
+   re-plans from the current position, warm-started from the previous result's pheromone; the
+   new route is adopted only if it passes its own conflict check (or, failing every candidate,
+   is predicted safer than the current route and out of contact), else the failure is counted.
 
 No wall clock drives anything: simulated time advances by ``tick_s``; planning time is measured
 (``plan_time_s`` of the planner) and reported, not simulated.
