@@ -32,7 +32,7 @@ from gdgaco_mav.config import VehicleProfile
 from gdgaco_mav.geo.frame import LocalFrame
 from gdgaco_mav.link.mavlink import mavlink
 from gdgaco_mav.mission.items import deg_to_e7
-from sitl_tests.mock_mission import MissionServer, Nack
+from sitl_tests.mock_mission import MissionServer, Nack, Px4MissionServer
 from sitl_tests.mock_vehicle import (MISSION_STATE_COMPLETE, MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED,
                                      PX4_MODES, Reached, Text, Vehicle)
 
@@ -490,8 +490,8 @@ def build_core(*, profile: VehicleProfile, frame: LocalFrame, home_xy: tuple[flo
         lat, lon, alt = v.home_geodetic()
         return deg_to_e7(lat), deg_to_e7(lon), alt
 
-    server = MissionServer(autopilot=autopilot, home=home,
-                           nacks=[Nack(seq=s, times=t) for s, t in nacks])
+    cls = Px4MissionServer if autopilot == "px4" else MissionServer
+    server = cls(autopilot=autopilot, home=home, nacks=[Nack(seq=s, times=t) for s, t in nacks])
     vehicle = Vehicle(profile=profile, autopilot=autopilot, frame=frame, home_xy=home_xy,
                       ground_height=ground_height, mission=server)
     holder["v"] = vehicle

@@ -351,3 +351,205 @@ class MissionServer:
     @staticmethod
     def _ack(sysid: int, compid: int, result: int, mission_type: int = 0) -> object:
         return mavlink.MAVLink_mission_ack_message(sysid, compid, result, mission_type)
+
+
+#: frames PX4 takes for mission items (no terrain frames)
+PX4_FRAMES = frozenset({0, 2, 3, 5, 6})
+
+
+@dataclass(slots=True)
+class _Download:
+    sysid: int
+    compid: int
+    next_seq: int
+    count: int
+    last_rx_s: float
+
+
+@dataclass(slots=True)
+class Px4MissionServer(MissionServer):
+    """PX4's ``MavlinkMissionManager`` (``src/modules/mavlink/mavlink_mission.cpp``), mission type 0.
+
+    Differences from ArduPilot that matter to a client:
+
+    * uploads go to the inactive buffer and replace the mission only when complete: a failed or
+      abandoned upload leaves the old mission as it was (no partial state);
+    * items are requested with MISSION_REQUEST_INT, again every 0.25 s; after 5 s without a
+      message the transfer is dropped **without** an ack ("Operation timeout");
+    * an item with an unexpected seq is ignored (no INVALID_SEQUENCE); a duplicate of the final
+      item after completion is answered ACCEPTED again; another item outside an upload → ERROR;
+    * MISSION_COUNT from another station during an upload, or during a download → ERROR
+      (not DENIED); from the same station before the first item → the request is repeated;
+    * downloads are stateful: requests must come in order (the previous seq is answered again),
+      anything else aborts with ERROR; a request without MISSION_REQUEST_LIST is ignored; the
+      download ends with the station's MISSION_ACK (or 5 s of silence, or a new REQUEST_LIST);
+    * MISSION_CLEAR_ALL is accepted in flight (ignored only while a transfer runs);
+      MISSION_WRITE_PARTIAL_LIST is not implemented (no answer); NaN params are accepted;
+      terrain frames are UNSUPPORTED_FRAME.
+    """
+
+    _buffer: list[MissionItem] = field(default_factory=list)
+    _download: _Download | None = None
+    _last_done_count: int = -1  #: item count of the last completed upload (duplicate final item)
+    _last_partner: tuple[int, int] | None = None
+
+    def __post_init__(self) -> None:
+        self.autopilot = "px4"
+        MissionServer.__post_init__(self)
+
+    def handle(self, msg: object, sysid: int, compid: int, now_s: float) -> list[object]:
+        kind = msg.get_type()
+        if getattr(msg, "mission_type", 0) != 0:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, getattr(msg, "mission_type", 0))]
+        handler = {
+            "MISSION_COUNT": self._px4_count,
+            "MISSION_ITEM_INT": self._px4_item,
+            "MISSION_ITEM": self._px4_item,
+            "MISSION_REQUEST_LIST": self._px4_request_list,
+            "MISSION_REQUEST_INT": self._px4_request,
+            "MISSION_REQUEST": self._px4_request,
+            "MISSION_CLEAR_ALL": self._px4_clear_all,
+            "MISSION_ACK": self._px4_ack,
+        }.get(kind)
+        return handler(msg, sysid, compid, now_s) if handler else []
+
+    def update(self, now_s: float) -> list[object]:
+        if self._download is not None and now_s - self._download.last_rx_s > self.timing.cancel_s:
+            self._download = None
+            return [_statustext(2, "Operation timeout")]
+        up = self._upload
+        if up is None:
+            return []
+        if now_s - up.last_rx_s > self.timing.cancel_s:
+            self._upload = None
+            self.results.append(mavlink.MAV_MISSION_OPERATION_CANCELLED)
+            return [_statustext(2, "Operation timeout")]  # PX4 sends no MISSION_ACK here
+        if now_s - up.last_request_s > self.timing.reask_s:
+            up.last_request_s = now_s
+            return [self._request(up)]
+        return []
+
+    # --- upload ----------------------------------------------------------------------------
+    def _px4_count(self, msg, sysid, compid, now_s):
+        if self._download is not None:
+            if self._download.next_seq >= self._download.count:
+                self._download = None  # all sent; the final ACK was lost
+            else:
+                return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+        up = self._upload
+        if up is not None:
+            up.last_rx_s = now_s
+            if (sysid, compid) != (up.sysid, up.compid):
+                return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+            if up.next_seq == 0:  # our first request was lost: ask again
+                up.last_request_s = now_s
+                return [self._request(up)]
+            return [self._ack(up.sysid, up.compid, mavlink.MAV_MISSION_ERROR)]  # busy; upload goes on
+        self._last_partner = (sysid, compid)
+        if msg.count > self.timing.max_items:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE)]
+        if msg.count == 0:
+            self.items = []
+            self._last_done_count = 0
+            self.results.append(mavlink.MAV_MISSION_ACCEPTED)
+            self.changed(MissionChange(first=0, last=-1, count=0, partial=False))
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+        self._buffer = []
+        self._upload = _Upload(sysid=sysid, compid=compid, first=0, last=msg.count - 1, next_seq=0,
+                               last_rx_s=now_s, last_request_s=now_s, partial=False)
+        return [self._request(self._upload)]
+
+    def _px4_item(self, msg, sysid, compid, now_s):
+        up = self._upload
+        if up is None:
+            if self._last_partner == (sysid, compid) and self._last_done_count == msg.seq + 1:
+                return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]  # duplicate final item
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+        if (sysid, compid) != (up.sysid, up.compid):
+            return [_statustext(2, "REJ. MIS ITEM: partner id mismatch")]
+        up.last_rx_s = now_s
+        if msg.seq != up.next_seq:
+            return []  # PX4 ignores an unexpected seq
+        item = item_from_msg(msg)
+        result = self._nack_for(item.seq)
+        if result is None:
+            result = validate_px4_item(item)
+        if result != mavlink.MAV_MISSION_ACCEPTED:
+            self._upload = None
+            self.results.append(result)
+            return [self._ack(sysid, compid, result)]
+        self._buffer.append(item)
+        up.next_seq += 1
+        if up.next_seq > up.last:
+            self._upload = None
+            self.items = self._buffer  # the inactive buffer becomes the mission
+            self._buffer = []
+            self._last_done_count = len(self.items)
+            self.results.append(mavlink.MAV_MISSION_ACCEPTED)
+            self.changed(MissionChange(first=0, last=len(self.items) - 1, count=len(self.items), partial=False))
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+        up.last_request_s = now_s
+        return [self._request(up)]
+
+    # --- download --------------------------------------------------------------------------
+    def _px4_request_list(self, msg, sysid, compid, now_s):
+        if self._upload is not None:
+            return [_statustext(6, "Mission download request ignored, already active")]
+        d = self._download
+        if d is not None and d.next_seq < d.count and (sysid, compid) != (d.sysid, d.compid):
+            return [_statustext(6, "Mission download request ignored, already active")]
+        self._download = _Download(sysid=sysid, compid=compid, next_seq=0, count=self.count, last_rx_s=now_s)
+        return [mavlink.MAVLink_mission_count_message(sysid, compid, self.count, 0)]
+
+    def _px4_request(self, msg, sysid, compid, now_s):
+        d = self._download
+        if d is None:
+            if self._upload is not None:
+                return [_statustext(2, "WPM: REJ. CMD: Busy")]
+            return []  # no transfer: silently ignored
+        if (sysid, compid) != (d.sysid, d.compid):
+            return [_statustext(2, "WPM: REJ. CMD: partner id mismatch")]
+        d.last_rx_s = now_s
+        if msg.seq == d.next_seq and d.next_seq < d.count:
+            d.next_seq += 1
+        elif msg.seq != d.next_seq - 1 or msg.seq >= self.count:
+            self._download = None
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+        item = self.read_back(msg.seq, as_int=msg.get_type() == "MISSION_REQUEST_INT")
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            return [mavlink.MAVLink_mission_item_int_message(
+                sysid, compid, item.seq, item.frame, item.command, item.current, item.autocontinue,
+                item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z, 0)]
+        scale = 1e-7 if item.frame in (0, 3) else 1.0
+        return [mavlink.MAVLink_mission_item_message(
+            sysid, compid, item.seq, item.frame, item.command, item.current, item.autocontinue,
+            item.param1, item.param2, item.param3, item.param4, item.x * scale, item.y * scale, item.z, 0)]
+
+    def _px4_ack(self, msg, sysid, compid, now_s):
+        d = self._download
+        if d is not None and (sysid, compid) == (d.sysid, d.compid):
+            self._download = None
+        return []
+
+    def _px4_clear_all(self, msg, sysid, compid, now_s):
+        if self._upload is not None or (self._download is not None and self._download.next_seq < self._download.count):
+            return [_statustext(2, "WPM: IGN CLEAR CMD: Busy")]
+        self._download = None
+        self.items = []
+        self.changed(MissionChange(first=0, last=-1, count=0, partial=False))
+        return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+
+
+def validate_px4_item(item: MissionItem) -> int:
+    """PX4's parse of one item: frames and commands it knows; NaN params are not checked."""
+    if item.frame not in PX4_FRAMES:
+        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    if item.command not in KNOWN_COMMANDS:
+        return mavlink.MAV_MISSION_UNSUPPORTED
+    if item.frame == 2 and item.command in NAV_COMMANDS:
+        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    return mavlink.MAV_MISSION_ACCEPTED
+
+
+def _statustext(severity: int, text: str) -> object:
+    return mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)

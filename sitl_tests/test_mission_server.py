@@ -310,3 +310,58 @@ def test_do_change_speed__item_and_command_change_the_kinematic_speed():
     assert g.command(178, 1, 6.0, -1).result == 0
     g.advance(1.0)
     assert abs(v.speed_m_s - 6.0) < 0.05
+
+
+# --- PX4 (MavlinkMissionManager) ------------------------------------------------------------
+def test_px4__failed_upload_is_rolled_back_to_the_old_mission():
+    g = make("px4")
+    old = route(4, with_home=False, alt_m=40.0)
+    assert g.upload(old) == A.MAV_MISSION_ACCEPTED
+    broken = route(4, with_home=False, alt_m=70.0)
+    broken[2] = MissionItem(seq=2, frame=11, command=16, x=broken[2].x, y=broken[2].y, z=70.0)  # terrain frame
+    assert g.upload(broken) == A.MAV_MISSION_UNSUPPORTED_FRAME
+    assert g.core.mission.items == old  # the inactive buffer was dropped
+
+
+def test_px4__unexpected_seq_is_ignored_and_a_duplicate_final_item_is_accepted_again():
+    g = make("px4")
+    items = route(2, with_home=False)
+    g.send(A.MAVLink_mission_count_message(1, 1, 2, 0))
+    assert g.send(item_int_msg(items[1])) == []  # seq 0 was asked: ignored, no INVALID_SEQUENCE
+    g.send(item_int_msg(items[0]))
+    assert acks(g.send(item_int_msg(items[1]))) == [A.MAV_MISSION_ACCEPTED]
+    assert acks(g.send(item_int_msg(items[1]))) == [A.MAV_MISSION_ACCEPTED]  # final ACK lost, re-sent
+    assert acks(g.send(item_int_msg(items[0]))) == [A.MAV_MISSION_ERROR]
+
+
+def test_px4__second_station_gets_error_and_silence_drops_the_upload_without_an_ack():
+    g = make("px4")
+    g.send(A.MAVLink_mission_count_message(1, 1, 3, 0))
+    assert acks(g.send(A.MAVLink_mission_count_message(1, 1, 2, 0), sysid=254)) == [A.MAV_MISSION_ERROR]
+    start = g.now_s
+    g.advance(6.0)
+    after = [(t, m) for t, m in g.out if t > start]
+    requests = [t for t, m in after if m.get_type() == "MISSION_REQUEST_INT"]
+    assert 15 <= len(requests) <= 21  # every 0.25 s for 5 s
+    assert not [m for _, m in after if m.get_type() == "MISSION_ACK"]
+    assert not g.core.mission.receiving
+
+
+def test_px4__download_is_stateful_and_out_of_order_requests_abort_it():
+    g = make("px4")
+    items = route(3, with_home=False)
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+    assert g.send(A.MAVLink_mission_request_int_message(1, 1, 0, 0)) == []  # no REQUEST_LIST: ignored
+    assert g.send(A.MAVLink_mission_request_list_message(1, 1, 0))[0].count == 3
+    first = g.send(A.MAVLink_mission_request_int_message(1, 1, 0, 0))
+    again = g.send(A.MAVLink_mission_request_int_message(1, 1, 0, 0))
+    assert [m.seq for m in first + again] == [0, 0]  # the previous one is answered again
+    assert acks(g.send(A.MAVLink_mission_request_int_message(1, 1, 2, 0))) == [A.MAV_MISSION_ERROR]
+
+
+def test_px4__clear_all_is_accepted_in_flight():
+    g = make("px4")
+    _fly_auto(g, route(4, with_home=False, step_deg=0.002))
+    g.advance(2.0)
+    assert acks(g.send(A.MAVLink_mission_clear_all_message(1, 1, 0))) == [A.MAV_MISSION_ACCEPTED]
+    assert g.core.mission.count == 0
