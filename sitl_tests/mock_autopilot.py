@@ -102,10 +102,22 @@ def build_world_core(scenario: str | Path | None, *, autopilot: str = "ardupilot
                       interferer=faults.interferer, truth_sink=truth_sink)
 
 
+#: MAVLink 2 signing epoch: 2015-01-01 00:00:00 UTC, in units of 10 µs
+_SIGNING_EPOCH_S = 1420070400
+
+
+def _signing_timestamp() -> int:
+    return int((time.time() - _SIGNING_EPOCH_S) * 1e5)
+
+
 class _Peer:
-    def __init__(self, system_id: int) -> None:
+    def __init__(self, system_id: int, signing_key: bytes | None = None, require_signed: bool = False) -> None:
         self.codec = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=1)
         self.codec.robust_parsing = True
+        if signing_key is not None:  # verify incoming signatures; unsigned only when allowed
+            self.codec.signing.secret_key = signing_key
+            self.codec.signing.timestamp = _signing_timestamp()
+            self.codec.signing.allow_unsigned_callback = lambda mav, msg_id: not require_signed
 
 
 class MockAutopilot:
@@ -113,7 +125,8 @@ class MockAutopilot:
 
     def __init__(self, core: AutopilotCore, *, listen: str = "tcp:127.0.0.1:0", faults: FaultConfig | None = None,
                  clock: Callable[[], float] = time.monotonic, tick_s: float = 0.005,
-                 on_close: Callable[[], None] | None = None) -> None:
+                 on_close: Callable[[], None] | None = None, signing_key: bytes | None = None,
+                 require_signed: bool = False) -> None:
         self.core = core
         self.listen = listen
         self.faults = faults or FaultConfig()
@@ -123,6 +136,15 @@ class MockAutopilot:
         self._on_close = on_close
         self._codecs = {cid: mavlink.MAVLink(None, srcSystem=core.system_id, srcComponent=cid)
                         for cid in {core.component_id, core.adsb_component_id, 156}}
+        self.signing_key = signing_key
+        self.require_signed = require_signed
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise ValueError("signing key: expected 32 bytes")
+            for codec in self._codecs.values():
+                codec.signing.secret_key = signing_key
+                codec.signing.sign_outgoing = True
+                codec.signing.timestamp = _signing_timestamp()
         self._sel = selectors.DefaultSelector()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -135,18 +157,30 @@ class MockAutopilot:
         self.host = host
         self.port = port
         self.received: dict[str, int] = {}
+        self._gone: list[_Peer] = []  # closed TCP clients (their signing counters)
+
+    def _new_peer(self) -> _Peer:
+        return _Peer(self.core.system_id, self.signing_key, self.require_signed)
+
+    @property
+    def rejected_unsigned(self) -> int:
+        """Messages refused for lack of a (valid) signature, all peers together."""
+        peers = list(self._tcp_clients.values()) + list(self._udp_peers.values()) + self._gone
+        return sum(p.codec.signing.reject_count + p.codec.signing.badsig_count for p in peers)
 
     @classmethod
     def from_scenario(cls, scenario: str | Path | None, *, listen: str = "tcp:127.0.0.1:0",
                       autopilot: str = "ardupilot", vehicle: str = "copter", speedup: float = 1.0,
                       ekf_delay_s: float = 2.0, faults: FaultConfig | None = None,
                       truth: str | Path | None = None, terrain_files: Sequence[str | Path] | None = None,
-                      home: tuple[float, float] | None = None, margin_m: float = 20000.0) -> "MockAutopilot":
+                      home: tuple[float, float] | None = None, margin_m: float = 20000.0,
+                      signing_key: bytes | None = None, require_signed: bool = False) -> "MockAutopilot":
         writer = TruthWriter(truth) if truth is not None else None
         core = build_world_core(scenario, autopilot=autopilot, vehicle=vehicle, speedup=speedup,
                                 ekf_delay_s=ekf_delay_s, faults=faults, truth_sink=writer,
                                 terrain_files=terrain_files, home=home, margin_m=margin_m)
-        return cls(core, listen=listen, faults=faults, on_close=writer.close if writer else None)
+        return cls(core, listen=listen, faults=faults, on_close=writer.close if writer else None,
+                   signing_key=signing_key, require_signed=require_signed)
 
     @staticmethod
     def _parse(listen: str) -> tuple[str, str, int]:
@@ -176,7 +210,7 @@ class MockAutopilot:
                 self.port = udp.getsockname()[1]
             else:
                 udp.bind(("127.0.0.1", 0))
-                self._udp_peers[(self.host, self.port)] = _Peer(self.core.system_id)
+                self._udp_peers[(self.host, self.port)] = self._new_peer()
             udp.setblocking(False)
             self._udp = udp
             self._sel.register(udp, selectors.EVENT_READ, "udp")
@@ -243,7 +277,7 @@ class MockAutopilot:
             return
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._tcp_clients[conn] = _Peer(self.core.system_id)
+        self._tcp_clients[conn] = self._new_peer()
         self._sel.register(conn, selectors.EVENT_READ, "tcp")
         log.info("ground station connected from %s:%d", *addr)
 
@@ -257,7 +291,9 @@ class MockAutopilot:
         if not data:
             self._sel.unregister(conn)
             conn.close()
-            self._tcp_clients.pop(conn, None)
+            peer = self._tcp_clients.pop(conn, None)
+            if peer is not None:
+                self._gone.append(peer)
             return
         self._receive(self._tcp_clients[conn], data)
 
@@ -271,7 +307,7 @@ class MockAutopilot:
                 return
             peer = self._udp_peers.get(addr)
             if peer is None:
-                peer = self._udp_peers[addr] = _Peer(self.core.system_id)
+                peer = self._udp_peers[addr] = self._new_peer()
             self._receive(peer, data)
 
     def _receive(self, peer: _Peer, data: bytes) -> None:
@@ -334,12 +370,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--truth", default=None, help="write true positions and separations as JSON lines")
     ap.add_argument("--faults", default="", help="e.g. drop_rx=0.2,drop_tx=0.2,duplicate_tx=0.05,"
                     "reorder_tx=0.05,delay_tx_s=0.02,corrupt_tx=0.01,nack=3:1,interferer=1,seed=7")
+    ap.add_argument("--signing-key", default=None, metavar="FILE",
+                    help="MAVLink 2 signing key (32 raw bytes or 64 hex characters): sign everything sent")
+    ap.add_argument("--require-signing", action="store_true", help="refuse unsigned or badly signed messages")
     ap.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until ^C)")
     ap.add_argument("--log-level", default="INFO")
     args = ap.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
         faults = FaultConfig.parse(args.faults)
+        key = None
+        if args.signing_key:
+            from gdgaco_mav.link.signing import load_signing_key
+
+            key = load_signing_key(args.signing_key)
         home = None
         if args.home:
             lat, _, lon = args.home.partition(",")
@@ -347,7 +391,8 @@ def main(argv: list[str] | None = None) -> int:
         autopilot = MockAutopilot.from_scenario(
             args.scenario, listen=args.listen, autopilot=args.autopilot, vehicle=args.vehicle,
             speedup=args.speedup, ekf_delay_s=args.ekf_delay, faults=faults, truth=args.truth,
-            terrain_files=args.terrain, home=home, margin_m=args.margin)
+            terrain_files=args.terrain, home=home, margin_m=args.margin, signing_key=key,
+            require_signed=args.require_signing)
     except (ValueError, OSError) as exc:
         print(f"mock_autopilot: {exc}", file=sys.stderr)
         return 2
