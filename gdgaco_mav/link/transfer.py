@@ -221,7 +221,8 @@ class MissionTransferClient:
         self._count = 0
         self._tries = 0  # consecutive timeouts at the current sequence
         self._progress_s = 0.0  # when the sequence last advanced (or the operation started)
-        self._pushed = False  # upload: item _highest was sent unrequested (after INVALID_SEQUENCE)
+        self._resent = False  # upload: the window was re-sent since the last progress or push
+        self._requested = -1  # upload: highest seq the vehicle asked for (it holds all before)
         self._resends = 0
         self._copies = 0  # upload: times item _highest was sent; download: times the request was sent
         self._sent_at: float | None = None  # first send of the newest item/request (RTT sample)
@@ -248,7 +249,7 @@ class MissionTransferClient:
         op = self.operation or Operation.UPLOAD
         if op in (Operation.UPLOAD, Operation.PARTIAL_WRITE):
             total = self._last - self._first + 1
-            done = max(0, self._highest - self._first) + (1 if self.finished and self.outcome and self.outcome.ok else 0)
+            done = max(0, self._requested - self._first) + (1 if self.finished and self.outcome and self.outcome.ok else 0)
             return Progress(operation=op, done=min(done, total), total=total)
         if op is Operation.DOWNLOAD:
             return Progress(operation=op, done=len(self._received), total=self._count)
@@ -303,6 +304,7 @@ class MissionTransferClient:
         self._items = items
         self._first, self._last = items[0].seq, items[-1].seq
         self._highest = self._first - 1
+        self._requested = self._first - 1
         self.step = Step.WAIT_FIRST_REQUEST
         msg = mavlink.MAVLink_mission_write_partial_list_message(
             self.target_system, self.target_component, self._first, self._last, mission_type)
@@ -348,17 +350,29 @@ class MissionTransferClient:
         # give up after `retries` timeouts, but never before the patience of the fixed timeouts
         patience_s = (self.retries + 1) * (self.item_timeout_s if item_step else self.timeout_s)
         if self._tries > self.retries and now_s - self._progress_s >= patience_s - 1e-9:
+            uploading = self.operation in (Operation.UPLOAD, Operation.PARTIAL_WRITE)
             if self._ignored_error is not None:  # it was not stale after all
                 self._finish(self._ignored_error, f"and no answer after {self.retries} retries ({self.step.value})")
             else:
                 self._finish(MissionResult.TIMEOUT, f"no answer after {self.retries} retries ({self.step.value})")
-            return []
+            # tell the vehicle to stop waiting for items (ArduPilot would time out after 8 s and
+            # send OPERATION_CANCELLED into whatever transfer comes next)
+            return [self._ack(MissionResult.OPERATION_CANCELLED)] if uploading else []
         self._resends += 1
         if item_step:
             self._copies += 1
         log.debug("mission %s: timeout in %s, resend %d/%d", self.operation.value, self.step.value,  # type: ignore[union-attr]
                   self._tries, self.retries)
-        wait = self._item_wait() if self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS) else self._command_wait()
+        if self.step is Step.SEND_ITEMS:
+            # go back to what the vehicle last asked for and send up to our newest item again
+            self._resent = True
+            out = [item_to_msg(self._items[q - self._first], self.target_system, self.target_component)
+                   for q in range(max(self._requested, self._first), self._highest + 1)]
+            self._last_item_seq = self._highest
+            self._last_sent = out[-1]
+            self.deadline_s = now_s + self._item_wait()
+            return out
+        wait = self._item_wait() if item_step else self._command_wait()
         return self._send(now_s, self._last_sent, wait)
 
     def on_message(self, now_s: float, msg: Any) -> list[Any]:
@@ -450,52 +464,59 @@ class MissionTransferClient:
         if seq > self._highest + 1:
             log.debug("ignoring request for seq %d, next is %d (stale?)", seq, self._highest + 1)
             return []
-        if seq == self._highest + 1:
-            if self._highest >= self._first:
+        self.step = Step.SEND_ITEMS
+        if seq > self._requested:  # real progress: the vehicle holds everything before seq
+            if seq == self._highest + 1 and self._highest >= self._first:
                 self._rtt_sample(now_s)
-            self._highest = seq
+            self._requested = seq
             self._advanced(now_s)
-            self._copies = 1
-            self._sent_at = now_s
-            self._pushed = False
-        elif seq == self._highest and self._pushed:
-            # the vehicle's first request for the item we already pushed: that copy answers it
-            self._pushed = False
-            return []
+            self._resent = False
+            if seq > self._highest:
+                self._highest = seq
+                self._copies = 1
+                self._sent_at = now_s
         else:
             self._resends += 1  # a re-request: answer it, the vehicle bounds its own retries
-            if seq == self._highest:
-                self._copies += 1
-        self.step = Step.SEND_ITEMS
         return self._send_item(now_s, seq)
+
+    #: how far ahead of the vehicle's last request items may be sent unrequested
+    MAX_AHEAD = 8
 
     def _on_upload_ack(self, now_s: float, msg: Any) -> list[Any]:
         result = MissionResult.from_wire(msg.type)
         all_sent = self.step is Step.SEND_ITEMS and self._highest == self._last
         if result is MissionResult.INVALID_SEQUENCE:
-            # Not fatal. When it answers a re-sent copy of our newest item, the vehicle already
-            # holds that item and waits for the next (its request was lost): send the next one
-            # now instead of waiting for its re-request (ArduPilot re-asks only every second).
-            if (self.step is Step.SEND_ITEMS and self._copies >= 2 and self._highest < self._last
-                    and self._last_item_seq == self._highest):
-                log.debug("INVALID_SEQUENCE after re-sent item %d: sending %d", self._highest, self._highest + 1)
+            # Not fatal. After we re-sent the window, a refusal most likely means the vehicle
+            # holds those items and waits for the next (its request was lost): send the next
+            # item now instead of waiting for its re-request (ArduPilot re-asks only every
+            # second). A wrong guess costs one refused item: the next timeout re-sends everything
+            # from the vehicle's last request on, so the vehicle always gets what it expects.
+            if (self.step is Step.SEND_ITEMS and self._resent and self._highest < self._last
+                    and self._highest - self._requested < self.MAX_AHEAD):
+                log.debug("INVALID_SEQUENCE after a resend: sending %d unrequested", self._highest + 1)
+                self._resent = False
                 self._highest += 1
-                self._advanced(now_s)
                 self._copies = 1
-                self._sent_at = None  # not requested: no RTT sample
-                self._pushed = True
+                self._sent_at = None
                 return self._send_item(now_s, self._highest)
             log.debug("INVALID_SEQUENCE during upload (not fatal)")
             return []
         if result.ok:
-            if all_sent or (self.operation is Operation.UPLOAD and self._count == 0):
+            if self.operation is Operation.UPLOAD and self._count == 0:
                 self._finish(MissionResult.ACCEPTED)
+            elif all_sent and self._requested == self._last:
+                self._finish(MissionResult.ACCEPTED)
+            elif all_sent:  # the last item was pushed, never requested: most likely fine, verify
+                self._finish(MissionResult.ACCEPTED, "last item sent unrequested; verify by read-back",
+                             ack_lost=True)
             else:
                 log.debug("ignoring ACCEPTED ack before all items were requested (stale)")
             return []
-        if result is MissionResult.ERROR and all_sent and self._copies >= 2:
-            # ArduPilot answers a re-sent final item with ERROR ("not receiving"): it had finished
-            self._finish(MissionResult.ACCEPTED, "final ACK lost", ack_lost=True)
+        if result is MissionResult.ERROR and all_sent:
+            # ArduPilot answers a re-sent (or network-duplicated) final item with ERROR ("not
+            # receiving"): it had most likely finished, and its ACCEPTED was lost or is late.
+            # Reported as unconfirmed: MissionClient then verifies by read-back.
+            self._finish(MissionResult.ACCEPTED, "final ACK lost or late; verify by read-back", ack_lost=True)
             return []
         if result is MissionResult.ERROR and self.step is Step.WAIT_FIRST_REQUEST:
             # most likely ArduPilot's answer to a late duplicate of the previous upload's final
@@ -542,10 +563,11 @@ class MissionTransferClient:
         result = MissionResult.from_wire(msg.type)
         if result.ok or result is MissionResult.INVALID_SEQUENCE:
             return []  # stale ack of an earlier transfer / reply to a duplicate request
-        if result is MissionResult.ERROR:
-            # ArduPilot's answer to a late duplicate of an upload's final item ("not receiving")
-            # can arrive here; a download that really fails stops answering and times out
-            log.debug("MISSION_ACK(ERROR) during download: taken for stale")
+        if result in (MissionResult.ERROR, MissionResult.OPERATION_CANCELLED):
+            # ArduPilot's answer to a late duplicate of an upload's final item ("not receiving"),
+            # or its 8 s timeout of an abandoned upload, can arrive here; a download that really
+            # fails stops answering and times out (and then reports this result)
+            log.debug("MISSION_ACK(%s) during download: taken for stale", result.name)
             self._ignored_error = result
             return []
         self._finish(result, f"after {len(self._received)} of {self._count} items")

@@ -69,8 +69,10 @@ class ArduPilotLikeServer:
     UPLOAD_TIMEOUT_S = 8.0
 
     def __init__(self, *, max_items: int = 700, home: MissionItem = HOME, nack_seq: int | None = None,
-                 nack_result: int = mavlink.MAV_MISSION_INVALID_PARAM5_X, flying: bool = False) -> None:
-        self.items: list[MissionItem] = [home]
+                 nack_result: int = mavlink.MAV_MISSION_INVALID_PARAM5_X, flying: bool = False,
+                 px4: bool = False) -> None:
+        self.px4 = px4  # PX4 flavour: MISSION_REQUEST_INT, no home item, frames read back as sent
+        self.items: list[MissionItem] = [] if px4 else [home]
         self.home = home
         self.max_items = max_items
         self.nack_seq = nack_seq
@@ -95,7 +97,8 @@ class ArduPilotLikeServer:
 
     def _request(self, now: float) -> Any:
         self.last_request_s = now
-        return mavlink.MAVLink_mission_request_message(self.uploader[0], self.uploader[1], self.expected, 0)
+        cls = mavlink.MAVLink_mission_request_int_message if self.px4 else mavlink.MAVLink_mission_request_message
+        return cls(self.uploader[0], self.uploader[1], self.expected, 0)
 
     def on_tick(self, now: float) -> list[Any]:
         if not self.receiving:
@@ -122,7 +125,7 @@ class ArduPilotLikeServer:
                 if msg.count > self.max_items:
                     return [self._ack(src, mavlink.MAV_MISSION_NO_SPACE)]
                 if msg.count == 0:
-                    self.items = [self.home]
+                    self.items = [] if self.px4 else [self.home]
                     return [self._ack(src, mavlink.MAV_MISSION_ACCEPTED)]
                 self.expected, self.end = 0, msg.count - 1
                 self.count = msg.count
@@ -167,7 +170,7 @@ class ArduPilotLikeServer:
         if kind == "MISSION_CLEAR_ALL":
             if self.flying:
                 return [self._ack(src, mavlink.MAV_MISSION_ERROR)]
-            self.items = [self.home]
+            self.items = [] if self.px4 else [self.home]
             return [self._ack(src, mavlink.MAV_MISSION_ACCEPTED)]
         if kind == "MISSION_SET_CURRENT":
             if msg.seq < len(self.items):
@@ -181,6 +184,8 @@ class ArduPilotLikeServer:
         return []
 
     def _readback(self, seq: int) -> MissionItem:
+        if self.px4:
+            return self.items[seq]
         if seq == 0:
             return self.home
         it = self.items[seq]
@@ -195,9 +200,11 @@ class LossySim:
     """
 
     def __init__(self, client: Any, server: Any, *, loss: float = 0.0, seed: int = 0,
-                 latency_s: float = 0.002, wire: Wire | None = None) -> None:
+                 latency_s: float = 0.002, wire: Wire | None = None, duplicate: float = 0.0,
+                 jitter_s: float = 0.0) -> None:
         self.client, self.server = client, server
         self.loss, self.rng, self.latency_s = loss, random.Random(seed), latency_s
+        self.duplicate, self.jitter_s = duplicate, jitter_s  # jitter > 0 reorders messages
         self.wire = wire or Wire()
         self.queue: list[tuple[float, int, str, Any]] = []
         self._n = 0
@@ -210,9 +217,12 @@ class LossySim:
                 self.sent_by_client.append(m)
             if self.rng.random() < self.loss:
                 continue
-            decoded = self.wire.to_vehicle(m) if direction == "to_vehicle" else self.wire.to_gcs(m)
-            self._n += 1
-            heapq.heappush(self.queue, (self.now + self.latency_s, self._n, direction, decoded))
+            copies = 2 if self.rng.random() < self.duplicate else 1
+            for _ in range(copies):
+                decoded = self.wire.to_vehicle(m) if direction == "to_vehicle" else self.wire.to_gcs(m)
+                self._n += 1
+                delay = self.latency_s + self.rng.uniform(0.0, self.jitter_s)
+                heapq.heappush(self.queue, (self.now + delay, self._n, direction, decoded))
 
     def run(self, first: list[Any], *, until_s: float = 120.0) -> float:
         start = self.now

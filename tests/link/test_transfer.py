@@ -80,7 +80,7 @@ def test_upload__times_out_after_retries_with_timeout_result(client):
     while not client.finished:
         t = client.deadline_s
         sent += len(client.on_tick(t))
-    assert sent == 5  # five resends, then give up
+    assert sent == 5 + 1  # five resends, then give up (and cancel on the vehicle)
     assert client.result is MissionResult.TIMEOUT
     assert t == pytest.approx(1.5 * 6)
     with pytest.raises(MissionTransferError) as err:
@@ -174,10 +174,12 @@ def test_upload__lost_final_ack_then_error_means_accepted_with_ack_lost(client, 
     assert client.result is MissionResult.ACCEPTED and client.outcome.ack_lost
 
 
-def test_upload__error_on_the_final_item_without_resend_is_a_failure(client, wire):
+def test_upload__error_on_the_final_item_is_unconfirmed_and_needs_a_read_back(client, wire):
+    # ERROR to the last item is what ArduPilot says to a network duplicate of it after it
+    # finished: the upload most likely succeeded, MissionClient verifies by read-back
     upload_through(client, wire, waypoints(3), upto=3)
     client.on_message(0.1, ack(wire, mavlink.MAV_MISSION_ERROR))
-    assert client.result is MissionResult.ERROR
+    assert client.result is MissionResult.ACCEPTED and client.outcome.ack_lost
 
 
 def test_upload__empty_mission_is_count_zero_and_accepted(client, wire):
@@ -422,10 +424,28 @@ def test_adaptive_timeout__resends_sooner_but_gives_up_no_sooner_than_the_spec(w
     assert resends > 5  # but it tried more often meanwhile
 
 
-def test_upload__first_request_for_a_pushed_item_is_not_answered_twice(client, wire):
-    upload_through(client, wire, waypoints(4), upto=1)
+def test_upload__a_late_request_for_a_pushed_item_does_not_push_again(client, wire):
+    upload_through(client, wire, waypoints(5), upto=1)
     client.on_tick(client.deadline_s)  # resend item 0
     assert client.on_message(0.3, ack(wire, mavlink.MAV_MISSION_INVALID_SEQUENCE))[0].seq == 1  # push 1
-    assert client.on_message(0.31, request(wire, 1)) == []  # the vehicle's late request for 1
-    assert client.on_message(0.32, request(wire, 1))[0].seq == 1  # a real re-request is answered
+    assert client.on_message(0.31, request(wire, 1))[0].seq == 1  # the vehicle's late request: answered
+    assert client.on_message(0.32, ack(wire, mavlink.MAV_MISSION_INVALID_SEQUENCE)) == []  # no push on
     assert client.on_message(0.33, request(wire, 2))[0].seq == 2
+
+
+def test_upload__timeout_resends_everything_from_the_vehicles_last_request(client, wire):
+    upload_through(client, wire, waypoints(5), upto=2)  # vehicle asked for 0 and 1
+    client.on_tick(client.deadline_s)  # resend 1
+    out = client.on_message(0.5, ack(wire, mavlink.MAV_MISSION_INVALID_SEQUENCE))
+    assert [m.seq for m in out] == [2]  # a guess: the vehicle holds 1
+    out = client.on_tick(client.deadline_s)
+    assert [m.seq for m in out] == [1, 2]  # wrong guess or lost: both again, in order
+
+
+def test_upload__timeout_gives_up_with_operation_cancelled_to_the_vehicle(client, wire):
+    upload_through(client, wire, waypoints(3), upto=1)
+    out = []
+    while not client.finished:
+        out = client.on_tick(client.deadline_s)
+    assert client.result is MissionResult.TIMEOUT
+    assert types(out) == ["MISSION_ACK"] and out[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED

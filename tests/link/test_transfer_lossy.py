@@ -132,3 +132,13 @@ def test_set_current__round_trip():
     upload(sim, waypoints(5))
     sim.run(sim.client.start_set_current(sim.now, 3))
     assert sim.client.result is MissionResult.ACCEPTED and sim.server.current == 3
+
+
+@pytest.mark.parametrize("loss", [0.0, 0.2])
+def test_px4_flavour__request_int_no_home_item_frames_as_sent(loss):
+    sim = LossySim(make_client(retries=10), ArduPilotLikeServer(px4=True), loss=loss, seed=2)
+    items = waypoints(30, ardupilot=False)
+    assert upload(sim, items) is MissionResult.ACCEPTED
+    got = download(sim)
+    assert list(got) == items
+    assert readback_differences(items, got, autopilot="px4") == []
