@@ -13,6 +13,7 @@ or start it from a test (free port, clean shutdown)::
         conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{ap.port}")
 
 Listen forms: ``tcp:HOST:PORT`` (a TCP server; every client gets every message, like a router),
+``tcpout:HOST:PORT`` (connect to a ground station listening with ``tcpin:``),
 ``udpin:HOST:PORT`` (bind; answers go to every peer heard from), ``udpout:HOST:PORT`` (send to a
 ground station listening there, e.g. MAVSDK's ``udpin://``). Port 0 picks a free port (``.port``).
 Without ``--scenario`` the vehicle (``--vehicle``, default copter) sits at the centre of the
@@ -77,7 +78,8 @@ def build_world_core(scenario: str | Path | None, *, autopilot: str = "ardupilot
 
         world = load_scenario(scenario).materialise(seed=seed)
         terrain, profile, home_xy = world.terrain, world.profile, world.start_xy
-        traffic = TrafficSource(traffic_at=world.traffic_at, moving_obstacles=world.moving_obstacles)
+        traffic = TrafficSource(traffic_at=world.traffic_at, moving_obstacles=world.moving_obstacles,
+                                static_obstacles=world.static_obstacles)
     else:
         from gdgaco_mav.config import load_vehicle
         from gdgaco_mav.geo.dem import load_terrain
@@ -188,13 +190,28 @@ class MockAutopilot:
         host, _, port = rest.rpartition(":")
         if kind == "udp":
             kind = "udpin"
-        if kind not in ("tcp", "udpin", "udpout") or not host or not port.isdigit():
-            raise ValueError(f"--listen {listen!r}: expected tcp:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT")
+        if kind not in ("tcp", "tcpout", "udpin", "udpout") or not host or not port.isdigit():
+            raise ValueError(f"--listen {listen!r}: expected tcp:HOST:PORT, tcpout:HOST:PORT, "
+                             "udpin:HOST:PORT or udpout:HOST:PORT")
         return kind, host, int(port)
 
     # --- lifecycle ---------------------------------------------------------------------------
-    def start(self) -> "MockAutopilot":
-        if self.kind == "tcp":
+    def start(self, connect_timeout_s: float = 5.0) -> "MockAutopilot":
+        if self.kind == "tcpout":  # connect to a ground station listening (pymavlink/MavlinkLink tcpin:)
+            deadline = time.monotonic() + connect_timeout_s
+            while True:
+                try:
+                    conn = socket.create_connection((self.host, self.port), timeout=1.0)
+                    break
+                except OSError:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.1)
+            conn.setblocking(False)
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._tcp_clients[conn] = self._new_peer()
+            self._sel.register(conn, selectors.EVENT_READ, "tcp")
+        elif self.kind == "tcp":
             srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             srv.bind((self.host, self.port))
@@ -249,6 +266,8 @@ class MockAutopilot:
     @property
     def url(self) -> str:
         """The pymavlink URL a ground station uses to reach this autopilot."""
+        if self.kind == "tcpout":
+            return f"tcpin:{self.host}:{self.port}"
         return f"tcp:{self.host}:{self.port}" if self.kind == "tcp" else f"udpout:{self.host}:{self.port}"
 
     # --- loop --------------------------------------------------------------------------------

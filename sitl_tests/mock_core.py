@@ -71,6 +71,7 @@ class TrafficSource:
 
     traffic_at: Callable[[float], list]  #: sim time → list of ``TrafficState``
     moving_obstacles: Sequence[object] = ()  #: ``MovingObstacle`` in the vehicle's local frame
+    static_obstacles: Sequence[object] = ()  #: static shapes (cylinder, box, ...) for the truth file
 
 
 def icao_for(state: object) -> int:
@@ -467,6 +468,9 @@ class AutopilotCore:
                                         distance_m=round(math.dist((ox, oy, oz), (v.x_m, v.y_m, v.z_m)), 3)))
         rec["separations"] = separations
         rec["min_separation_m"] = min((s["separation_m"] for s in separations), default=None)
+        statics = self.traffic.static_obstacles if self.traffic is not None else ()
+        rec["static_clearance_m"] = (round(min(float(ob.signed_distance(v.x_m, v.y_m, v.z_m)) for ob in statics)
+                                           - radius, 3) if statics else None)
         self.truth_sink(rec)
 
 

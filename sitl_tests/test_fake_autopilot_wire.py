@@ -151,3 +151,27 @@ def test_faults__loss_drops_about_the_configured_share(start_autopilot):
     sent, dropped = ap.wire.stats["sent"], ap.wire.stats["dropped_tx"]
     assert sent + dropped > 40
     assert 0.3 < dropped / (sent + dropped) < 0.7
+
+
+def test_tcpout__the_fake_connects_to_a_listening_station(start_autopilot):
+    import socket as _socket
+    import threading
+
+    from gdgaco_mav.link.connection import MavlinkLink
+
+    with _socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    result = {}
+
+    def station():
+        with MavlinkLink.open(f"tcpin:127.0.0.1:{port}") as link:
+            result["hb"] = link.wait_heartbeat(timeout_s=8)
+
+    t = threading.Thread(target=station)
+    t.start()
+    ap = start_autopilot(listen=f"tcpout:127.0.0.1:{port}")
+    t.join(timeout=15)
+    assert not t.is_alive()
+    assert result["hb"].autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert ap.url == f"tcpin:127.0.0.1:{port}"

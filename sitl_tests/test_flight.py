@@ -88,6 +88,10 @@ def test_flight__arm_takeoff_auto_reaches_items_in_order_drains_battery_and_repo
     assert rows[-1]["t_s"] > rows[0]["t_s"]
     assert {s["id"] for s in rows[-1]["separations"]} == {ob.id for ob in world.moving_obstacles}
     assert all(r["min_separation_m"] is not None for r in rows)
+    mast = world.static_obstacles[0]  # the scenario's radio mast, far from this route
+    assert all(r["static_clearance_m"] > 100.0 for r in rows)
+    assert abs(rows[0]["static_clearance_m"] - (float(mast.signed_distance(rows[0]["x_m"], rows[0]["y_m"],
+                                                                          rows[0]["alt_amsl_m"])) - 0.5)) < 0.01
     assert rows[-1]["energy_used_j"] > rows[0]["energy_used_j"]
 
 
