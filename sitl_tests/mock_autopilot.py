@@ -104,6 +104,9 @@ def build_world_core(scenario: str | Path | None, *, autopilot: str = "ardupilot
                       interferer=faults.interferer, truth_sink=truth_sink)
 
 
+#: a TCP client that does not read loses what is queued beyond this (like a full radio buffer)
+_MAX_OUTBOX_BYTES = 1 << 20
+
 #: MAVLink 2 signing epoch: 2015-01-01 00:00:00 UTC, in units of 10 µs
 _SIGNING_EPOCH_S = 1420070400
 
@@ -160,6 +163,7 @@ class MockAutopilot:
         self.port = port
         self.received: dict[str, int] = {}
         self._gone: list[_Peer] = []  # closed TCP clients (their signing counters)
+        self._outbox: dict[socket.socket, bytes] = {}  # bytes a TCP client's socket did not take yet
 
     def _new_peer(self) -> _Peer:
         return _Peer(self.core.system_id, self.signing_key, self.require_signed)
@@ -308,13 +312,20 @@ class MockAutopilot:
         except OSError:
             data = b""
         if not data:
-            self._sel.unregister(conn)
-            conn.close()
-            peer = self._tcp_clients.pop(conn, None)
-            if peer is not None:
-                self._gone.append(peer)
+            self._drop_tcp(conn)
             return
         self._receive(self._tcp_clients[conn], data)
+
+    def _drop_tcp(self, conn: socket.socket) -> None:
+        try:
+            self._sel.unregister(conn)
+        except (KeyError, ValueError):
+            pass
+        conn.close()
+        self._outbox.pop(conn, None)
+        peer = self._tcp_clients.pop(conn, None)
+        if peer is not None:
+            self._gone.append(peer)
 
     def _read_udp(self) -> None:
         while True:
@@ -356,15 +367,22 @@ class MockAutopilot:
         frames = self.wire.due(now)
         if not frames:
             self.wire.flush_held(now)
-            return
         data = b"".join(frames)
         for conn in list(self._tcp_clients):
+            pending = self._outbox.get(conn, b"") + data
+            if not pending:
+                continue
             try:
-                conn.sendall(data)
+                sent = conn.send(pending)
+            except (BlockingIOError, InterruptedError):
+                sent = 0
             except OSError:
-                self._sel.unregister(conn)
-                conn.close()
-                self._tcp_clients.pop(conn, None)
+                self._drop_tcp(conn)
+                continue
+            rest = pending[sent:]
+            if len(rest) > _MAX_OUTBOX_BYTES:  # a station that stopped reading: like a full radio, drop
+                rest = b""
+            self._outbox[conn] = rest
         if self._udp is not None:
             for addr in list(self._udp_peers):
                 for frame in frames:  # one datagram per frame, as autopilots do
