@@ -323,7 +323,7 @@ class AutopilotCore:
                 _cm(v.vy_m_s), _cm(v.vx_m_s), _cm(-v.vz_m_s), hdg % 65536))]
         if mid == MSG_HOME_POSITION:
             if not self._ekf_ready:
-                return [] if requested else []
+                return []  # no home before the EKF origin (ArduCopter acks the request and sends nothing)
             return [self._home_position(now_s)]
         if mid == MSG_SYS_STATUS:
             sensors = 0x5370_AC0F  # as ArduCopter SITL reports (present); enabled/health the same
