@@ -183,3 +183,28 @@ def test_mission_client__takes_timing_from_link_params():
     assert (m.retries, m.item_timeout_s, m.timeout_s, m.adaptive_timeout, m.min_item_timeout_s) == \
         (9, 0.1, 2.0, True, 0.03)
     assert MissionClient(FakeLink(), params=params, retries=3).machine.retries == 3
+
+
+def test_mission_client__interrupted_upload_cancels_on_the_vehicle():
+    class InterruptingLink:
+        system_id, component_id, target_system, target_component = 255, 190, 1, 1
+
+        def __init__(self):
+            self.sent = []
+            self.t = 0.0
+
+        def clock(self):
+            self.t += 0.01
+            return self.t
+
+        def send_all(self, msgs):
+            self.sent.extend(msgs)
+
+        def recv(self, timeout_s):
+            raise KeyboardInterrupt
+
+    link = InterruptingLink()
+    with pytest.raises(KeyboardInterrupt):
+        MissionClient(link).upload(waypoints(3))
+    assert [m.get_type() for m in link.sent] == ["MISSION_COUNT", "MISSION_ACK"]
+    assert link.sent[-1].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
