@@ -204,7 +204,9 @@ def test_mission_client__interrupted_upload_cancels_on_the_vehicle():
             raise KeyboardInterrupt
 
     link = InterruptingLink()
+    mission = Mission(items=tuple(waypoints(3)), autopilot="ardupilot", vehicle_type=2,
+                      home_lat_deg=-35.363261, home_lon_deg=149.16523, home_alt_amsl_m=584.0)
     with pytest.raises(KeyboardInterrupt):
-        MissionClient(link).upload(waypoints(3))
+        MissionClient(link).upload(mission)
     assert [m.get_type() for m in link.sent] == ["MISSION_COUNT", "MISSION_ACK"]
     assert link.sent[-1].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
