@@ -95,7 +95,10 @@ class MissionClient:
                progress: ProgressCallback | None = None,
                mission_type: int = MAV_MISSION_TYPE_MISSION) -> TransferOutcome:
         """Upload all items; with ``verify`` (or when the final ACK was lost) read back and compare."""
-        items, autopilot = _items_of(mission, self.autopilot())
+        if isinstance(mission, Mission):
+            items, autopilot = tuple(mission.items), mission.autopilot
+        else:
+            items, autopilot = tuple(mission), self.autopilot()
         outcome = self._checked(self.machine.start_upload(self.link.clock(), items, mission_type=mission_type),
                                 progress)
         if verify or outcome.ack_lost:
@@ -137,9 +140,3 @@ class MissionClient:
                 raise MissionTransferError("partial write read-back differs: " + "; ".join(diffs),
                                            result=MissionResult.VERIFY_MISMATCH)
         return outcome
-
-
-def _items_of(mission: Mission | Sequence[MissionItem], default_autopilot: str) -> tuple[tuple[MissionItem, ...], str]:
-    if isinstance(mission, Mission):
-        return tuple(mission.items), mission.autopilot
-    return tuple(mission), default_autopilot
