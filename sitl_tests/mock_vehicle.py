@@ -108,6 +108,7 @@ class Vehicle:
     #: where the vehicle was heading at the last step (local x, y, z), None when holding still
     last_target: tuple[float, float, float] | None = None
     _active: MissionItem | None = None
+    _hold_until_s: float | None = None  #: end of a waypoint's hold time (param1), simulated s
     _guided_target: tuple[float, float, float] | None = None
     _events: list[object] = field(default_factory=list)
 
@@ -228,6 +229,7 @@ class Vehicle:
             seq = 1
         self.current_seq = seq
         self.seq_chosen = True
+        self._hold_until_s = None
         self._active = self.mission.item(seq)
         self._refresh_mission_state()
         return True
@@ -415,7 +417,15 @@ class Vehicle:
         horizontal_ok = math.hypot(x - self.x_m, y - self.y_m) <= radius or item.command == 22
         vertical_ok = (not self.profile.is_air) or abs(z - self.z_m) <= 1.0
         if horizontal_ok and vertical_ok:
-            self._reach()
+            hold_s = item.param1 if item.command == 16 and math.isfinite(item.param1) else 0.0
+            if hold_s <= 0:
+                self._reach()
+            elif self._hold_until_s is None:  # reached now, continue after the hold time
+                self._hold_until_s = self.sim_time_s + hold_s
+                self._events.append(Reached(self.current_seq))
+                self._text(6, f"Reached command #{self.current_seq}")
+            elif self.sim_time_s >= self._hold_until_s:
+                self._advance()
 
     def _reach(self) -> None:
         seq = self.current_seq
@@ -424,6 +434,7 @@ class Vehicle:
         self._advance()
 
     def _advance(self) -> None:
+        self._hold_until_s = None
         self.current_seq += 1
         if self.current_seq >= self.mission.count:
             self.current_seq = max(self.current_seq - 1, 0)

@@ -365,3 +365,20 @@ def test_px4__clear_all_is_accepted_in_flight():
     g.advance(2.0)
     assert acks(g.send(A.MAVLink_mission_clear_all_message(1, 1, 0))) == [A.MAV_MISSION_ACCEPTED]
     assert g.core.mission.count == 0
+
+
+def test_waypoint_hold__reached_on_arrival_then_waits_param1_seconds():
+    g = make()
+    items = route(2, step_deg=0.0003)
+    items[1] = MissionItem(seq=1, frame=6, command=16, param1=10.0, x=items[1].x, y=items[1].y, z=items[1].z)
+    _fly_auto(g, items)
+    v = g.core.vehicle
+
+    def reached():
+        return [(t, m.seq) for t, m in g.out if m.get_type() == "MISSION_ITEM_REACHED"]
+
+    assert g.fly_until(lambda: reached() != [], max_s=60)
+    t1 = reached()[0][0]
+    assert reached()[0][1] == 1 and v.current_seq == 1  # still holding at item 1
+    assert g.fly_until(lambda: v.current_seq == 2, max_s=20)
+    assert 9.9 <= g.now_s - t1 <= 10.3
