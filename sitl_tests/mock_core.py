@@ -433,16 +433,30 @@ class AutopilotCore:
         return out
 
     def _interfere(self, now_s: float) -> list[Out]:
-        """A second GCS: downloads the mission now and then and tries to upload during uploads."""
+        """A second GCS: tries to upload during someone else's upload (every 0.5 s) and otherwise
+        downloads the whole mission (every 2 s, list → items → ACK, as a well-behaved station)."""
         if now_s - self._last_interfere < 0.5:
             return []
-        self._last_interfere = now_s
         sysid, compid = INTERFERER_SYSID, INTERFERER_COMPID
+        ts, tc = self.system_id, self.component_id
+
+        def send(msg: object) -> list[object]:
+            return self.mission.handle(msg, sysid, compid, now_s)
+
         if self.mission.receiving:
-            msg = mavlink.MAVLink_mission_count_message(self.system_id, self.component_id, 3, 0)
+            self._last_interfere = now_s
+            out = send(mavlink.MAVLink_mission_count_message(ts, tc, 3, 0))
+        elif now_s - self._last_interfere >= 2.0:
+            self._last_interfere = now_s
+            out = send(mavlink.MAVLink_mission_request_list_message(ts, tc, 0))
+            counts = [m for m in out if m.get_type() == "MISSION_COUNT"]
+            for seq in range(counts[0].count if counts else 0):
+                out += send(mavlink.MAVLink_mission_request_int_message(ts, tc, seq, 0))
+            if counts:
+                out += send(mavlink.MAVLink_mission_ack_message(ts, tc, mavlink.MAV_MISSION_ACCEPTED, 0))
         else:
-            msg = mavlink.MAVLink_mission_request_list_message(self.system_id, self.component_id, 0)
-        return [(self.component_id, m) for m in self.mission.handle(msg, sysid, compid, now_s)]
+            return []
+        return [(self.component_id, m) for m in out]
 
     def _truth(self, now_s: float) -> None:
         if self.truth_sink is None:

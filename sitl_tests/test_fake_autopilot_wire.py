@@ -175,3 +175,19 @@ def test_tcpout__the_fake_connects_to_a_listening_station(start_autopilot):
     assert not t.is_alive()
     assert result["hb"].autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
     assert ap.url == f"tcpin:127.0.0.1:{port}"
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_faults__interferer_with_the_link_client_every_upload_still_succeeds(start_autopilot, autopilot):
+    from gdgaco_mav.link.client import MissionClient
+    from gdgaco_mav.link.connection import MavlinkLink
+
+    ap = start_autopilot(autopilot=autopilot, faults=FaultConfig(interferer=True))
+    with MavlinkLink.open(ap.url) as link:
+        link.wait_heartbeat(timeout_s=5)
+        client = MissionClient(link)
+        for k in range(5):
+            items = route(8, with_home=autopilot == "ardupilot", alt_m=30.0 + k)
+            client.upload(items, verify=True)
+            time.sleep(0.3)
+        assert link.dropped_foreign > 0  # it saw the answers meant for the other station
