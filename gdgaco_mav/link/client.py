@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from gdgaco_mav.config import LinkParams
-from gdgaco_mav.errors import MissionTransferError
+from gdgaco_mav.errors import LinkError, MissionTransferError
 from gdgaco_mav.link.results import MissionResult
 from gdgaco_mav.link.transfer import MissionTransferClient, Progress, TransferOutcome
 from gdgaco_mav.link.verify import readback_differences
@@ -76,6 +76,13 @@ class MissionClient:
                     if p.done != last_done:
                         last_done = p.done
                         progress(p)
+        except MissionTransferError:
+            raise
+        except LinkError as exc:  # the transport failed under the transfer
+            if m.busy:
+                m.cancel(self.link.clock())
+            raise MissionTransferError(f"mission {m.operation.value} failed: CONNECTION_ERROR ({exc})",  # type: ignore[union-attr]
+                                       result=MissionResult.CONNECTION_ERROR) from None
         except BaseException:
             if m.busy:  # interrupted (Ctrl-C, link error): tell the vehicle, then re-raise
                 try:

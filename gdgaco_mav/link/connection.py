@@ -54,6 +54,13 @@ class MavlinkLink:
         self._next_signing_save_s = 0.0
         self.dropped_foreign = 0  #: messages addressed to another system/component
         self.received = 0
+        # pymavlink's TCP link prints and retries forever on EOF/reset; make it a LinkError
+        if hasattr(conn, "handle_eof"):
+            conn.handle_eof = self._closed_by_peer
+            conn.handle_disconnect = self._closed_by_peer
+
+    def _closed_by_peer(self) -> None:
+        raise LinkError(f"{self.url or 'link'}: connection closed by the peer")
 
     # --- opening --------------------------------------------------------------------------
     @classmethod
@@ -74,7 +81,7 @@ class MavlinkLink:
         try:
             conn = mavutil.mavlink_connection(device, baud=baud, source_system=ident["system_id"],
                                               source_component=ident["component_id"], autoreconnect=False,
-                                              udp_timeout=0)
+                                              udp_timeout=0, retries=0)
         except (OSError, ValueError) as exc:
             raise LinkError(f"--connect {url}: cannot open: {exc}") from None
         conn.WIRE_PROTOCOL_VERSION = "2.0"

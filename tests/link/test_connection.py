@@ -210,3 +210,35 @@ def test_mission_client__interrupted_upload_cancels_on_the_vehicle():
         MissionClient(link).upload(mission)
     assert [m.get_type() for m in link.sent] == ["MISSION_COUNT", "MISSION_ACK"]
     assert link.sent[-1].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+
+
+def test_link__tcp_peer_closing_mid_transfer_is_connection_error():
+    import threading
+
+    srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+    codec = new_codec(1, 1)
+
+    def vehicle():
+        conn, _ = srv.accept()
+        hb = mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 3, 3)
+        conn.sendall(hb.pack(codec))
+        data = b""
+        while b"\xfd" not in data or len(data) < 20:  # wait for the MISSION_COUNT (or anything)
+            data += conn.recv(4096)
+        time.sleep(0.2)
+        conn.close()
+
+    t = threading.Thread(target=vehicle, daemon=True)
+    t.start()
+    with MavlinkLink.open(f"tcp:127.0.0.1:{port}") as link:
+        link.wait_heartbeat(timeout_s=5)
+        t0 = time.monotonic()
+        with pytest.raises(MissionTransferError, match="CONNECTION_ERROR") as err:
+            MissionClient(link).upload(waypoints(3))
+        assert time.monotonic() - t0 < 1.4  # not a timeout
+    assert err.value.result is MissionResult.CONNECTION_ERROR and err.value.exit_code == 4
+    t.join(timeout=2)
+    srv.close()
