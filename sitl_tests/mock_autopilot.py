@@ -393,8 +393,12 @@ class MockAutopilot:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sitl_tests.mock_autopilot", description=__doc__.split("\n")[0])
-    ap.add_argument("--listen", default="tcp:127.0.0.1:5760")
+    ap = argparse.ArgumentParser(
+        prog="python -m sitl_tests.mock_autopilot",
+        description="A fake autopilot (ArduPilot or PX4 behaviour) on a real MAVLink 2 socket. See docs/sitl.md.")
+    ap.add_argument("--listen", default="tcp:127.0.0.1:5760",
+                    help="tcp:HOST:PORT (server), tcpout:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT; "
+                         "port 0 picks a free one (printed)")
     ap.add_argument("--scenario", default=None, help="scenario TOML (docs/scenarios.md)")
     ap.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
     ap.add_argument("--vehicle", default="copter", help="profile when no scenario is given (ugv, copter, path)")
