@@ -382,3 +382,24 @@ def test_waypoint_hold__reached_on_arrival_then_waits_param1_seconds():
     assert reached()[0][1] == 1 and v.current_seq == 1  # still holding at item 1
     assert g.fly_until(lambda: v.current_seq == 2, max_s=20)
     assert 9.9 <= g.now_s - t1 <= 10.3
+
+
+def test_upload__float_mission_item_of_an_old_station_is_stored_in_dege7():
+    g = make()
+    g.send(A.MAVLink_mission_count_message(1, 1, 2, 0))
+    g.send(item_int_msg(route(1)[0]))
+    done = g.send(A.MAVLink_mission_item_message(1, 1, 1, 3, 16, 0, 1, 0, 0, 0, 0, 50.1234567, 8.5432101, 30.0, 0))
+    assert acks(done) == [A.MAV_MISSION_ACCEPTED]
+    stored = g.core.mission.items[1]
+    assert (stored.frame, stored.x, stored.y, stored.z) == (3, 501234567, 85432101, 30.0)
+    back = g.send(A.MAVLink_mission_request_message(1, 1, 1, 0))  # float read-back for a float station
+    assert back[0].get_type() == "MISSION_ITEM" and abs(back[0].x - 50.1234567) < 1e-6
+
+
+def test_request_data_stream__old_style_stream_groups_start_and_stop():
+    g = make()
+    g.send(A.MAVLink_request_data_stream_message(1, 1, 6, 5, 1))  # MAV_DATA_STREAM_POSITION at 5 Hz
+    got = [m for m in g.advance(1.0) if m.get_type() == "GLOBAL_POSITION_INT"]
+    assert 4 <= len(got) <= 6
+    g.send(A.MAVLink_request_data_stream_message(1, 1, 6, 5, 0))  # stop
+    assert not [m for m in g.advance(1.0) if m.get_type() == "GLOBAL_POSITION_INT"]
