@@ -3,7 +3,9 @@
 ArduPilot (observed on 4.7.0-dev SITL, ``../shared/captures``):
 * item 0 comes back as the real home, frame 0 (GLOBAL, AMSL), whatever was uploaded there;
 * the ``_INT`` frames come back as their float twins: 5 → 0, 6 → 3, 11 → 10;
-* ``current`` is run-time state, not content.
+* ``current`` is run-time state, not content;
+* a NaN param ("use the default", e.g. the yaw of a waypoint) may come back as 0.0: AP_Mission
+  stores only the params a command uses (a copter waypoint keeps its hold time, not its yaw).
 PX4: no home item; frames come back as sent; ``current`` marks the active item.
 Both: values travel as float32 (params, z), so they are compared after float32 rounding, NaN
 equal to NaN.
@@ -62,6 +64,8 @@ def readback_differences(sent: Sequence[MissionItem], got: Sequence[MissionItem]
             diffs.append(f"{where}: x/y {a.x},{a.y} read back as {b.x},{b.y}")
         for name in ("param1", "param2", "param3", "param4", "z"):
             va, vb = getattr(a, name), getattr(b, name)
+            if autopilot == "ardupilot" and name != "z" and math.isnan(va) and vb == 0.0:
+                continue  # not stored by AP_Mission: read back as 0
             if not _same_f32(va, vb):
                 diffs.append(f"{where}: {name} {va!r} read back as {vb!r}")
         if a.mission_type != b.mission_type:

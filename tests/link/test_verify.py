@@ -29,8 +29,8 @@ def test_px4__frames_must_match_and_item_0_is_compared():
 def test_values_compare_as_float32_and_nan_equals_nan():
     got = replace(WP, param1=0.30000001192092896, z=20.100000381469727)  # float32 of 0.3 and 20.1
     assert readback_differences([HOME, WP], [HOME, got]) == []
-    assert readback_differences([HOME, WP], [HOME, replace(WP, param4=0.0)]) == \
-        ["item 1: param4 nan read back as 0.0"]
+    assert readback_differences([HOME, WP], [HOME, replace(WP, param4=1.0)]) == \
+        ["item 1: param4 nan read back as 1.0"]
 
 
 def test_current_flag_is_ignored_but_position_command_and_count_are_not():
@@ -44,3 +44,10 @@ def test_reports_at_most_max_reported_differences():
     sent = waypoints(20)
     got = [sent[0]] + [replace(it, z=it.z + 5) for it in sent[1:]]
     assert len(readback_differences(sent, got, max_reported=3)) == 3
+
+
+def test_ardupilot__nan_param_may_read_back_as_zero_but_not_the_reverse():
+    assert readback_differences([HOME, WP], [HOME, replace(WP, frame=3, param4=0.0)], autopilot="ardupilot") == []
+    zero = replace(WP, param4=0.0)
+    assert readback_differences([HOME, zero], [HOME, replace(zero, param4=math.nan)], autopilot="ardupilot") != []
+    assert readback_differences([HOME, WP], [HOME, replace(WP, param4=0.0)], autopilot="px4") != []
