@@ -82,11 +82,11 @@ def icao_for(state: object) -> int:
     return zlib.crc32(str(state.id).encode()) & 0xFFFFFF
 
 
-def adsb_message(state: object) -> object:
-    """ADSB_VEHICLE of one ``TrafficState`` in MAVLink units."""
+def adsb_message(state: object, *, ground: bool = False) -> object:
+    """ADSB_VEHICLE of one ``TrafficState`` in MAVLink units (``ground``: a surface vehicle)."""
     heading_cdeg = int(round((state.heading_deg % 360.0) * 100.0)) % 36000
     callsign = (state.callsign or str(state.id))[:8].encode("ascii", "replace")
-    emitter = 14 if getattr(state, "climb_m_s", 0.0) or state.alt_amsl_m else 19  # UAV / service surface
+    emitter = 19 if ground else 14  # ADSB_EMITTER_TYPE_SERVICE_SURFACE / _UAV
     return mavlink.MAVLink_adsb_vehicle_message(
         icao_for(state), deg_to_e7(state.lat_deg), deg_to_e7(state.lon_deg), 0,
         int(round(state.alt_amsl_m * 1000.0)), heading_cdeg,
@@ -424,12 +424,15 @@ class AutopilotCore:
             return []
         interval = min(max(self.streams.get(MSG_ADSB_VEHICLE, 1.0), 0.5), 1.0)
         out: list[Out] = []
+        movers = self.traffic.moving_obstacles
         for i, state in enumerate(self.traffic.traffic_at(self.vehicle.sim_time_s)):
             due = self._adsb_due.get(i, -math.inf)
             if force or now_s >= due:
                 # spread the targets over the interval, like a receiver relaying as they come in
                 self._adsb_due[i] = now_s + interval if due > -math.inf else now_s + interval * (i + 1) / 8
-                out.append((self.adsb_component_id, adsb_message(state)))
+                height = getattr(movers[i], "height_m", None) if i < len(movers) else None
+                ground = height is not None and math.isinf(height)  # a column: ground traffic
+                out.append((self.adsb_component_id, adsb_message(state, ground=ground)))
         return out
 
     def _interfere(self, now_s: float) -> list[Out]:

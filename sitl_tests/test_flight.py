@@ -110,3 +110,21 @@ def test_flight__rtl_returns_home_lands_and_disarms(start_autopilot):
         hb = gcs.expect("HEARTBEAT", timeout_s=8, where=lambda m: not m.base_mode & 128)
     assert hb is not None and hb.custom_mode == 6  # disarmed on the ground, still in RTL
     assert ap.call(lambda core: core.vehicle.landed)
+
+
+def test_adsb__ground_traffic_of_the_ugv_scenario_is_a_surface_emitter_on_the_terrain(start_autopilot):
+    scenario = COPTER_SCENARIO.parent / "taunus_ugv_crossing.toml"
+    ap = start_autopilot(scenario)
+    world = load_scenario(scenario).materialise()
+    with RawGcs(ap.url) as gcs:
+        hb = gcs.wait_heartbeat()
+        assert hb.type == 10  # the scenario's rover
+        gcs.request_streams({246: 1.0})
+        got = gcs.log + gcs.collect(1.6)
+    adsb = [m for m in got if m.get_type() == "ADSB_VEHICLE"]
+    assert len(adsb) >= 3
+    assert {m.callsign for m in adsb} == {(s.callsign or s.id)[:8] for s in world.traffic_at(0.0)}  # id when no callsign
+    for m in adsb:
+        x, y, _ = world.terrain.frame.to_local(m.lat / 1e7, m.lon / 1e7)
+        assert m.emitter_type == 19  # surface vehicle
+        assert abs(m.altitude / 1000.0 - float(world.terrain.height_at(x, y))) < 1.0  # on the ground, mm
