@@ -59,3 +59,34 @@ def test_download__bad_out_extension_exits_2(tmp_path, capsys):
     code = main(["download", "--connect", "udpout:127.0.0.1:9", "--out", str(tmp_path / "x.json")])
     assert code == 2 and "--out" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+def px4_server() -> SocketServer:
+    from gdgaco_mav.link.mavlink import mavlink
+
+    return SocketServer(ArduPilotLikeServer(px4=True), autopilot=mavlink.MAV_AUTOPILOT_PX4)
+
+
+def test_download__px4_takes_home_from_home_position(tmp_path, capsys):
+    from gdgaco_mav.link.mavlink import mavlink
+
+    px4 = Mission(items=tuple(waypoints(4, ardupilot=False)), autopilot="px4", vehicle_type=2,
+                  home_lat_deg=HOME.lat_deg, home_lon_deg=HOME.lon_deg, home_alt_amsl_m=584.0)
+    src = write_mission(tmp_path / "px4.plan", px4)
+    with px4_server() as srv:
+        url = f"udpout:127.0.0.1:{srv.port}"
+        assert main(["upload", "--connect", url, str(src), "--verify", "--timeout", "5"]) == 0
+        srv.extra.append(mavlink.MAVLink_home_position_message(-353000000, 1491000000, 600000, 0, 0, 0,
+                                                               [1, 0, 0, 0], 0, 0, 0))
+        assert main(["download", "--connect", url, "--out", str(tmp_path / "back.plan"), "--timeout", "5"]) == 0
+    back = read_mission(tmp_path / "back.plan")
+    assert back.autopilot == "px4" and readback_differences(list(px4.items), list(back.items), autopilot="px4") == []
+    assert (back.home_lat_deg, back.home_lon_deg, back.home_alt_amsl_m) == (-35.3, 149.1, 600.0)
+
+
+def test_download__px4_without_home_position_fails_and_writes_nothing(tmp_path, capsys):
+    with px4_server() as srv:
+        code = main(["download", "--connect", f"udpout:127.0.0.1:{srv.port}", "--out",
+                     str(tmp_path / "back.plan"), "--timeout", "1.5"])
+    assert code == 4 and "HOME_POSITION" in capsys.readouterr().err
+    assert not (tmp_path / "back.plan").exists()
