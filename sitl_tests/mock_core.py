@@ -237,7 +237,7 @@ class AutopilotCore:
             return [self._ack(command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED, sysid, compid),
                     self._mission_current()]
         if command == 178:  # DO_CHANGE_SPEED (param2 m/s)
-            return [self._ack(command, v.change_speed(p[1]), sysid, compid)]
+            return [self._ack(command, v.change_speed(p[1], p[0]), sysid, compid)]
         if command == 20:  # NAV_RETURN_TO_LAUNCH
             return [self._ack(command, v.set_mode("RTL"), sysid, compid)]
         if command == 21:  # NAV_LAND

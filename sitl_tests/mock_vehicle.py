@@ -186,6 +186,8 @@ class Vehicle:
             return 4
         if name == self.mode:
             return 0
+        if name == "AUTO" and self.autopilot == "ardupilot" and not self._auto_allowed():
+            return 4  # MAV_RESULT_FAILED, as ArduCopter/Rover ModeAuto::init refuses
         self.mode = name
         self._guided_target = None
         if name == "AUTO":
@@ -214,8 +216,25 @@ class Vehicle:
         self._start_auto()
         return 0
 
-    def change_speed(self, speed_m_s: float) -> int:
-        """DO_CHANGE_SPEED: ground/air speed for the rest of the flight (-1 or 0: back to cruise)."""
+    def _auto_allowed(self) -> bool:
+        """ArduPilot's checks on entering AUTO: a mission beyond home, and a copter that is armed
+        on the ground must start with a takeoff (ArduCopter ``ModeAuto::init``)."""
+        if self.mission.count <= 1:
+            self._text(5, "No Mission. Can't set AUTO." if not self.profile.is_air else "Auto: No mission")
+            return False
+        if self.profile.is_air and self.armed and self.landed:
+            first_nav = next((it for it in self.mission.items[1:] if it.command in NAV_COMMANDS or it.command == 20),
+                             None)
+            if first_nav is None or first_nav.command != 22:
+                self._text(2, "Auto: Missing Takeoff Cmd")
+                return False
+        return True
+
+    def change_speed(self, speed_m_s: float, speed_type: float = 1.0) -> int:
+        """DO_CHANGE_SPEED: horizontal speed for the rest of the flight (-1 or 0: back to cruise).
+        ``speed_type`` 0 airspeed / 1 groundspeed change it; 2 climb / 3 descent are not modelled."""
+        if speed_type in (2.0, 3.0):
+            return 0
         if not speed_m_s > 0:
             self.speed_override_m_s = None
         else:
@@ -364,7 +383,7 @@ class Vehicle:
             if item.command in NAV_COMMANDS or item.command == 20:
                 break
             if item.command == 178:
-                self.change_speed(item.param2)
+                self.change_speed(item.param2, item.param1)
             self._advance()
         else:
             return None
@@ -420,12 +439,10 @@ class Vehicle:
             hold_s = item.param1 if item.command == 16 and math.isfinite(item.param1) else 0.0
             if hold_s <= 0:
                 self._reach()
-            elif self._hold_until_s is None:  # reached now, continue after the hold time
+            elif self._hold_until_s is None:  # arrived: hold there, then report it reached
                 self._hold_until_s = self.sim_time_s + hold_s
-                self._events.append(Reached(self.current_seq))
-                self._text(6, f"Reached command #{self.current_seq}")
             elif self.sim_time_s >= self._hold_until_s:
-                self._advance()
+                self._reach()  # ArduCopter's verify_nav_wp: "Reached command" after the hold
 
     def _reach(self) -> None:
         seq = self.current_seq

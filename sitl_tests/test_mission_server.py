@@ -367,21 +367,18 @@ def test_px4__clear_all_is_accepted_in_flight():
     assert g.core.mission.count == 0
 
 
-def test_waypoint_hold__reached_on_arrival_then_waits_param1_seconds():
+def test_waypoint_hold__waits_param1_seconds_there_before_reporting_it_reached():
     g = make()
     items = route(2, step_deg=0.0003)
     items[1] = MissionItem(seq=1, frame=6, command=16, param1=10.0, x=items[1].x, y=items[1].y, z=items[1].z)
     _fly_auto(g, items)
     v = g.core.vehicle
-
-    def reached():
-        return [(t, m.seq) for t, m in g.out if m.get_type() == "MISSION_ITEM_REACHED"]
-
-    assert g.fly_until(lambda: reached() != [], max_s=60)
-    t1 = reached()[0][0]
-    assert reached()[0][1] == 1 and v.current_seq == 1  # still holding at item 1
+    x, y, z = v._item_position(items[1])
+    assert g.fly_until(lambda: math.dist((v.x_m, v.y_m, v.z_m), (x, y, z)) < 1.0, max_s=60)
+    arrived = g.now_s
     assert g.fly_until(lambda: v.current_seq == 2, max_s=20)
-    assert 9.9 <= g.now_s - t1 <= 10.3
+    reached = [(t, m.seq) for t, m in g.out if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached[0][1] == 1 and 9.5 <= reached[0][0] - arrived <= 10.5
 
 
 def test_upload__float_mission_item_of_an_old_station_is_stored_in_dege7():
@@ -403,3 +400,20 @@ def test_request_data_stream__old_style_stream_groups_start_and_stop():
     assert 4 <= len(got) <= 6
     g.send(A.MAVLink_request_data_stream_message(1, 1, 6, 5, 0))  # stop
     assert not [m for m in g.advance(1.0) if m.get_type() == "GLOBAL_POSITION_INT"]
+
+
+def test_auto__refused_without_a_mission_or_on_the_ground_without_a_takeoff_item():
+    g = make()
+    assert g.command(176, 1, 3).result == 4  # no mission beyond home
+    assert g.upload(route(2)) == A.MAV_MISSION_ACCEPTED
+    assert g.command(176, 1, 4).result == 0 and g.command(400, 1).result == 0
+    assert g.command(176, 1, 3).result == 4  # armed on the ground, first item is not a takeoff
+    texts = [m.text for _, m in g.out if m.get_type() == "STATUSTEXT"]
+    assert "Auto: Missing Takeoff Cmd" in texts
+    with_takeoff = route(2)
+    with_takeoff.insert(1, MissionItem(seq=1, frame=6, command=22, x=0, y=0, z=10.0))
+    with_takeoff = [MissionItem(**{**{f: getattr(it, f) for f in MissionItem.__dataclass_fields__}, "seq": i})
+                    for i, it in enumerate(with_takeoff)]
+    assert g.upload(with_takeoff) == A.MAV_MISSION_ACCEPTED
+    assert g.command(176, 1, 3).result == 0
+    assert g.fly_until(lambda: g.core.vehicle.relative_alt_m > 9.0, max_s=20)
