@@ -18,7 +18,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "gdgaco_mav"
 #: rank of each top-level part of the package; equal ranks may not import each other
 #: unless they are the same part.
 RANK = {
-    "errors": 0, "config": 0.5,
+    "errors": 0, "fileio": 0.25, "config": 0.5,
     "geo": 1, "energy": 1,
     "world": 2,
     "plan": 3, "sim": 3.5,  # sim runs the planner in closed loop, so it sits just above plan

@@ -14,7 +14,6 @@ import logging
 import math
 import os
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -130,22 +129,9 @@ def _check_output(option: str, path: str, suffixes: tuple[str, ...] | None = Non
 
 def _write_json_atomic(path: Path, doc: dict) -> None:
     from gdgaco_mav.errors import UsageError
+    from gdgaco_mav.fileio import atomic_write_text
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise UsageError(f"--report {path}: cannot write: {exc.strerror}") from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=False) + "\n", error=UsageError, what="--report")
 
 
 def _finite_or_none(v: float) -> float | None:
@@ -272,7 +258,6 @@ def run(args: argparse.Namespace) -> int:
                      profile=profile, obstacles=obstacles, start_xy=start_xy, goal_xy=goal_xy,
                      title=f"{profile.name} · {args.planner} seed {args.seed} · {route.n_waypoints} waypoints · "
                            f"{route.length_m / 1000:.2f} km · {route.energy_j / 1000:.1f} kJ")
-        os.chmod(plot_path, 0o644)
     if not args.quiet:
         extra = "".join(f", {k} {v}" for k, v in (("report", report_path), ("plot", plot_path)) if v is not None)
         print(f"wrote {out}: {len(mission.items)} items, {route.n_waypoints} waypoints, "

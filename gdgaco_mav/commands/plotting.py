@@ -7,7 +7,6 @@ interrupted plot never leaves a half-written PNG.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,25 +25,15 @@ def _pyplot():
 
 
 def save_figure_atomic(fig: Any, out: str | os.PathLike[str], *, dpi: int = 120) -> Path:
-    """Save ``fig`` to ``out`` via a temporary file + rename; closes the figure."""
+    """Save ``fig`` as PNG to ``out`` atomically (temporary file + rename); closes the figure."""
+    from gdgaco_mav.fileio import atomic_write
+
     plt = _pyplot()
-    out = Path(out)
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        plt.close(fig)
-        raise UsageError(f"--plot {out}: directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi, format="png")
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        return atomic_write(out, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"), error=UsageError,
+                            what="--plot")
     finally:
         plt.close(fig)
-    return out
 
 
 def hillshade(elevation_m: np.ndarray, resolution_m: float, *, azimuth_deg: float = 315.0,

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gdgaco_mav.errors import ConfigError
+from gdgaco_mav.errors import ConfigError, LinkError
+from gdgaco_mav.fileio import atomic_write_text
 
 log = logging.getLogger(__name__)
 
@@ -77,12 +78,10 @@ class SigningSession:
 
     def save(self) -> None:
         """Persist the current timestamp (atomically: write + rename)."""
-        tmp = self.timestamp_file.with_name(self.timestamp_file.name + ".tmp")
         try:
-            tmp.write_text(f"{self.timestamp}\n")
-            os.replace(tmp, self.timestamp_file)
-        except OSError as exc:
-            log.warning("cannot persist signing timestamp to %s: %s", self.timestamp_file, exc.strerror)
+            atomic_write_text(self.timestamp_file, f"{self.timestamp}\n", error=LinkError)
+        except LinkError as exc:
+            log.warning("cannot persist the signing timestamp: %s", exc)
 
 
 def read_persisted_timestamp(path: Path) -> int:

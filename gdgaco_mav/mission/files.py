@@ -36,12 +36,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from gdgaco_mav.errors import MissionFileError
+from gdgaco_mav.fileio import atomic_write_text
 from gdgaco_mav.mission.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
@@ -92,35 +92,6 @@ def _format_of(path: Path) -> str:
 
 
 # --- writing ------------------------------------------------------------------------------
-def _atomic_write(path: Path, text: str) -> None:
-    directory = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise MissionFileError(f"{path}: is a directory")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    except FileNotFoundError:
-        raise MissionFileError(f"{path}: cannot write: directory {directory} does not exist") from None
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot write: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise MissionFileError(f"{path}: cannot write: {exc.strerror}") from None
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def _f32_text(value: float) -> str:
@@ -225,7 +196,7 @@ def write_mission(path: str | os.PathLike[str], mission: Mission) -> Path:
     path = Path(path)
     kind = _format_of(path)
     text = json.dumps(plan_json(mission), indent=4, allow_nan=False) + "\n" if kind == "plan" else wpl_text(mission)
-    _atomic_write(path, text)
+    atomic_write_text(path, text, error=MissionFileError)
     return path
 
 
