@@ -3,18 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 
-def positive_seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number of seconds")
-    return v
+from gdgaco_mav.commands._args import positive
 
 
 def add_link_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,7 +14,7 @@ def add_link_arguments(p: argparse.ArgumentParser) -> None:
                    help="tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT or a serial device")
     p.add_argument("--baud", type=int, default=57600, help="serial baud rate (default 57600)")
     p.add_argument("--config", metavar="FILE", help="TOML overriding config/default.toml ([link] section)")
-    p.add_argument("--timeout", type=positive_seconds, default=10.0, metavar="S",
+    p.add_argument("--timeout", type=positive("seconds"), default=10.0, metavar="S",
                    help="how long to wait for the vehicle's heartbeat (default 10 s)")
 
 

@@ -18,38 +18,9 @@ import threading
 import time
 from pathlib import Path
 
+from gdgaco_mav.commands._args import integer, latlon, positive
+
 log = logging.getLogger(__name__)
-
-
-def _latlon(text: str) -> tuple[float, float]:
-    parts = text.split(",")
-    try:
-        lat, lon = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected LAT,LON in decimal degrees (e.g. -33.95,18.88)") from None
-    if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
-        raise argparse.ArgumentTypeError(f"{text!r}: latitude must be in [-90, 90] and longitude in [-180, 180]")
-    return lat, lon
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a non-negative integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a non-negative integer")
-    return v
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -60,11 +31,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "QGroundControl .plan, or QGC WPL 110 .waypoints/.txt (Mission Planner, MAVProxy).")
     p.add_argument("--dem", nargs="+", required=True, metavar="FILE",
                    help="DEM file(s): SRTM .hgt(.zip/.gz) or GeoTIFF (mosaicked)")
-    p.add_argument("--start", required=True, type=_latlon, metavar="LAT,LON", help="start (decimal degrees)")
-    p.add_argument("--goal", required=True, type=_latlon, metavar="LAT,LON", help="goal (decimal degrees)")
+    p.add_argument("--start", required=True, type=latlon, metavar="LAT,LON", help="start (decimal degrees)")
+    p.add_argument("--goal", required=True, type=latlon, metavar="LAT,LON", help="goal (decimal degrees)")
     p.add_argument("--vehicle", default="ugv", help="vehicle profile: ugv, copter or a .toml file (default ugv)")
     p.add_argument("--planner", default="gdgaco", choices=("gdgaco", "astar"), help="planner (default gdgaco)")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed of GDGACO (default 0)")
+    p.add_argument("--seed", type=integer(0), default=0, help="random seed of GDGACO (default 0)")
     p.add_argument("--config", metavar="FILE", help="TOML overriding config/default.toml")
     p.add_argument("--autopilot", default="ardupilot", choices=("ardupilot", "px4"),
                    help="mission conventions: ArduPilot (home at seq 0) or PX4 (default ardupilot)")
@@ -74,10 +45,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="FILE", help="mission file: .plan, .waypoints or .txt")
     p.add_argument("--report", metavar="FILE.json", help="write a JSON report of the plan")
     p.add_argument("--plot", metavar="FILE.png", help="write a picture of the plan")
-    p.add_argument("--margin", type=_positive, default=2000.0, metavar="M",
+    p.add_argument("--margin", type=positive(), default=2000.0, metavar="M",
                    help="terrain margin around start and goal, metres (default 2000)")
-    p.add_argument("--resolution", type=_positive, metavar="M", help="grid spacing in metres (default native)")
-    p.add_argument("--time-budget", type=_positive, metavar="S", help="planner time budget in seconds")
+    p.add_argument("--resolution", type=positive(), metavar="M", help="grid spacing in metres (default native)")
+    p.add_argument("--time-budget", type=positive(), metavar="S", help="planner time budget in seconds")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary output")
     return p
 

@@ -7,24 +7,7 @@ import json
 import sys
 
 
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a non-negative integer")
-    return v
+from gdgaco_mav.commands._args import integer
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -34,8 +17,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "moving obstacles, re-plan on threats. Simulated time; every run seeded.")
     p.add_argument("--scenario", required=True, metavar="FILE", help="scenario TOML file")
     p.add_argument("--planner", choices=("gdgaco", "astar"), help="planner (default: the scenario's)")
-    p.add_argument("--runs", type=_count, default=1, metavar="N", help="number of runs (seeds seed..seed+N-1)")
-    p.add_argument("--seed", type=_seed, metavar="N", help="seed of the first run (default: the scenario's)")
+    p.add_argument("--runs", type=integer(1), default=1, metavar="N", help="number of runs (seeds seed..seed+N-1)")
+    p.add_argument("--seed", type=integer(0), metavar="N", help="seed of the first run (default: the scenario's)")
     p.add_argument("--no-replan", action="store_true", help="fly the first plan open loop (baseline)")
     p.add_argument("--sensing", choices=("truth", "adsb"), default="truth",
                    help="obstacles as they are, or as quantised ADS-B reports through the traffic table")

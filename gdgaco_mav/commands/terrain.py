@@ -4,28 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 
-def _bounds(text: str) -> tuple[float, float, float, float]:
-    parts = text.split(",")
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        vals = ()
-    if len(vals) != 4 or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected W,S,E,N in degrees (four numbers)")
-    return vals  # type: ignore[return-value]
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number of metres")
-    return v
+from gdgaco_mav.commands._args import bounds, positive
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -34,8 +15,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Load SRTM .hgt(.zip/.gz) tiles or GeoTIFF DEMs, mosaic, fill voids, reproject "
                     "to a local metric grid and print its summary.")
     p.add_argument("files", nargs="+", metavar="FILE", help="DEM file(s): .hgt, .hgt.zip, .hgt.gz, GeoTIFF")
-    p.add_argument("--bounds", type=_bounds, metavar="W,S,E,N", help="area of interest in degrees")
-    p.add_argument("--resolution", type=_positive, metavar="M", help="grid spacing in metres (default native)")
+    p.add_argument("--bounds", type=bounds, metavar="W,S,E,N", help="area of interest in degrees")
+    p.add_argument("--resolution", type=positive("metres"), metavar="M", help="grid spacing in metres (default native)")
     p.add_argument("--vehicle", default="ugv", help="vehicle profile for the slope band (ugv, copter or a .toml)")
     p.add_argument("--plot", metavar="OUT.png", help="write a hillshade with non-traversable cells overlaid")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
