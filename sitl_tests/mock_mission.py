@@ -9,7 +9,8 @@ ArduPilot behaviour copied (``libraries/GCS_MAVLink/MissionItemProtocol.cpp`` an
 
 * items are requested with the deprecated MISSION_REQUEST even on MAVLink 2;
 * item 0 is home: an uploaded item 0 is accepted and ignored; read back, item 0 is the real home
-  (frame 0, AMSL). INT frames read back as their non-INT twins (5→0, 6→3, 11→10);
+  (frame 0, AMSL). INT frames read back as their non-INT twins (5→0, 6→3, 11→10), NaN params
+  (allowed in a waypoint's yaw) as 0;
 * MISSION_COUNT truncates the stored mission to ``count`` and each item replaces the stored one at
   its seq; a failure is not rolled back (the new items so far and the old ones after them stay);
 * wrong seq → ACK INVALID_SEQUENCE, transfer continues, request repeated after 1 s; unsupported
@@ -327,9 +328,12 @@ class MissionServer:
             frame = _INT_TO_FLOAT_FRAME.get(stored.frame, stored.frame)
         else:
             frame = _FLOAT_TO_INT_FRAME.get(stored.frame, stored.frame) if as_int else stored.frame
+        params = stored.params
+        if self.has_home_item:  # AP_Mission keeps no NaN (an unset yaw etc.): it reads back as 0
+            params = tuple(0.0 if math.isnan(p) else p for p in params)
         return MissionItem(seq=seq, frame=frame, command=stored.command, current=0,
-                           autocontinue=stored.autocontinue, param1=stored.param1, param2=stored.param2,
-                           param3=stored.param3, param4=stored.param4, x=stored.x, y=stored.y, z=stored.z)
+                           autocontinue=stored.autocontinue, param1=params[0], param2=params[1],
+                           param3=params[2], param4=params[3], x=stored.x, y=stored.y, z=stored.z)
 
     def _on_clear_all(self, msg, sysid, compid, now_s):
         if self._upload is not None or not self.can_clear():

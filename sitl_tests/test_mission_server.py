@@ -87,11 +87,12 @@ def test_upload__ardupilot_error_cases_abort_with_the_right_result(bad, result):
     assert acks(late) == [A.MAV_MISSION_ERROR]
 
 
-def test_upload__nan_yaw_of_a_waypoint_is_allowed():
+def test_upload__nan_yaw_of_a_waypoint_is_allowed_and_reads_back_as_0():
     g = make()
     items = route(2)
     items[1] = MissionItem(seq=1, frame=6, command=16, param4=math.nan, x=items[1].x, y=items[1].y, z=30.0)
     assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+    assert g.core.mission.read_back(1).param4 == 0.0
 
 
 def test_upload__too_many_items_is_no_space():
