@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from gdgaco_mav.plan._graph_kernels import edge_length, moving_signed_distance, node_xy
+from gdgaco_mav.plan._graph_kernels import edge_length, moving_edge_distance, node_xy
 
 INF = math.inf
 
@@ -117,8 +117,10 @@ def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay
                     continue
                 if has_mov:
                     jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
+                    cx, cy = node_xy(cur, nx, n_layers, x_min, y_max, res)
                     t = t0_s + (l_acc + edge_length(planar, node_z, cur, j, d)) / speed_m_s
-                    if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
+                    if moving_edge_distance(mov, t0_s + l_acc / speed_m_s, cx, cy, node_z[cur],
+                                            t, jx, jy, node_z[j]) < sep_m:
                         continue
                 if j == goal:
                     nfac = 1.0
@@ -374,8 +376,10 @@ def tail_repair(nbr, cost, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
                     continue
                 if v < best_v:
                     jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
+                    cx, cy = node_xy(cur, nx, n_layers, x_min, y_max, res)
                     t = t0_s + (l_acc + edge_length(planar, node_z, cur, j, d)) / speed_m_s
-                    if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
+                    if moving_edge_distance(mov, t0_s + l_acc / speed_m_s, cx, cy, node_z[cur],
+                                            t, jx, jy, node_z[j]) < sep_m:
                         continue
                     best_v = v
                     pick = d

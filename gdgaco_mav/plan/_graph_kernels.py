@@ -126,6 +126,76 @@ def moving_signed_distance(mov, t, x, y, z):
     return best
 
 
+@njit(cache=True)
+def _column_distance(ax, ay, az, bx, by, bz, sc, rad, half):
+    """Signed distance of the offset a + s·b from a vertical cylinder (radius, half height)."""
+    hh = math.hypot(ax + sc * bx, ay + sc * by) - rad
+    vv = abs(az + sc * bz) - half
+    if hh > 0.0 or vv > 0.0:
+        return math.hypot(max(hh, 0.0), max(vv, 0.0))
+    return max(hh, vv)
+
+
+@njit(cache=True)
+def moving_edge_distance(mov, t_i, xi, yi, zi, t_j, xj, yj, zj):
+    """Smallest signed distance (m) to the moving obstacles along the straight edge i → j.
+
+    The vehicle moves uniformly from (xi, yi, zi) at ``t_i`` to (xj, yj, zj) at ``t_j`` and each
+    obstacle at constant velocity, so their offset is linear in the edge parameter s ∈ [0, 1] and
+    the closest approach has a closed form (exact for spheres; for vertical cylinders the
+    vertical span checked, then a golden-section search of the convex distance where needed).
+    Checking only the arrival node misses obstacles that cross an edge between two nodes.
+    """
+    best = INF
+    for k in range(mov.shape[0]):
+        vx = mov[k, 3]
+        vy = mov[k, 4]
+        vz = mov[k, 5]
+        di = t_i - mov[k, 7]
+        ax = xi - (mov[k, 0] + vx * di)
+        ay = yi - (mov[k, 1] + vy * di)
+        az = zi - (mov[k, 2] + vz * di)
+        dt = t_j - t_i
+        bx = (xj - xi) - vx * dt
+        by = (yj - yi) - vy * dt
+        bz = (zj - zi) - vz * dt
+        rad = mov[k, 6]
+        height = mov[k, 8]
+        if math.isnan(height):
+            bb = bx * bx + by * by + bz * bz
+            sc = 0.0 if bb <= 0.0 else min(1.0, max(0.0, -(ax * bx + ay * by + az * bz) / bb))
+            d = math.sqrt((ax + sc * bx) ** 2 + (ay + sc * by) ** 2 + (az + sc * bz) ** 2) - rad
+        else:
+            half = 0.5 * height
+            bb = bx * bx + by * by
+            sh = 0.0 if bb <= 0.0 else min(1.0, max(0.0, -(ax * bx + ay * by) / bb))
+            if abs(az) <= half and abs(az + bz) <= half:
+                # inside the height span all along (|z| is convex, so both ends decide): the
+                # distance is the horizontal one, smallest at the horizontal closest approach
+                # (inside the cylinder it is negative, which is all a caller needs to know)
+                d = math.hypot(ax + sh * bx, ay + sh * by) - rad
+            else:
+                # signed distance to a convex set along a straight relative path is convex in
+                # s: golden-section search, 2 mm or better for edges up to a few hundred metres
+                lo = 0.0
+                hi = 1.0
+                g = 0.6180339887498949
+                for _ in range(28):
+                    m1 = hi - g * (hi - lo)
+                    m2 = lo + g * (hi - lo)
+                    if _column_distance(ax, ay, az, bx, by, bz, m1, rad, half) <= \
+                            _column_distance(ax, ay, az, bx, by, bz, m2, rad, half):
+                        hi = m2
+                    else:
+                        lo = m1
+                d = min(_column_distance(ax, ay, az, bx, by, bz, 0.5 * (lo + hi), rad, half),
+                        _column_distance(ax, ay, az, bx, by, bz, 0.0, rad, half),
+                        _column_distance(ax, ay, az, bx, by, bz, 1.0, rad, half))
+        if d < best:
+            best = d
+    return best
+
+
 # --- reverse Dijkstra: cost-to-go to the goal ---------------------------------------------------
 @njit(cache=True)
 def cost_to_go(nbr, cost, opp, goal):
@@ -156,8 +226,8 @@ def astar(nbr, cost, planar, start, goal, h_scale, nx, n_layers, x_min, y_max, r
           mov, sep_m, speed_m_s, t0_s):
     """A* from ``start`` to ``goal``; heuristic ``h_scale`` × planar distance (admissible).
 
-    A node is rejected when a moving obstacle is within ``sep_m`` of it at the arrival time
-    ``t0_s + path length / speed_m_s`` of the path being relaxed. Returns
+    An edge is rejected when a moving obstacle comes within ``sep_m`` of the vehicle anywhere
+    along it, the vehicle's times being ``t0_s + path length / speed_m_s`` of the path being relaxed. Returns
     ``(parent, g, expanded, rejected)``; ``g[goal]`` is +inf when the goal was not reached.
     """
     n, deg = nbr.shape
@@ -189,8 +259,9 @@ def astar(nbr, cost, planar, start, goal, h_scale, nx, n_layers, x_min, y_max, r
                 jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
                 if has_mov:
                     jl = glen[i] + edge_length(planar, node_z, i, j, d)
-                    t = t0_s + jl / speed_m_s
-                    if moving_signed_distance(mov, t, jx, jy, node_z[j]) < sep_m:
+                    ix, iy = node_xy(i, nx, n_layers, x_min, y_max, res)
+                    if moving_edge_distance(mov, t0_s + glen[i] / speed_m_s, ix, iy, node_z[i],
+                                            t0_s + jl / speed_m_s, jx, jy, node_z[j]) < sep_m:
                         rejected += 1
                         continue
                     glen[j] = jl

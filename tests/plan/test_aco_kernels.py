@@ -34,6 +34,19 @@ def node_xy(p, i):
     return p.xyz_of(np.array([i]))[0]
 
 
+_S = np.linspace(0.0, 1.0, 2001)
+
+
+def edge_blocked(p, i, j, t_i, t_j):
+    """True when a moving obstacle comes within the separation anywhere along edge i → j
+    (sampled densely: the slow, obvious form of the kernel's closed-form closest approach)."""
+    a, b = node_xy(p, i), node_xy(p, j)
+    pts = a[None, :] + _S[:, None] * (b - a)[None, :]
+    ts = t_i + _S * (t_j - t_i)
+    return min(float(np.min(o.signed_distance_at(ts, pts[:, 0], pts[:, 1], pts[:, 2])))
+               for o in p.moving_obstacles) < p.separation_m
+
+
 def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
     """Eq. 22 written out: weights over allowed unvisited neighbours, roulette wheel."""
     lengths = p.length_m
@@ -49,9 +62,8 @@ def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
                     weights.append(0.0)
                     continue
                 if len(p.moving_obstacles):
-                    x, y, z = node_xy(p, j)
                     t = p.start_time_s + (l_acc + float(lengths[cur, d])) / p.speed_m_s
-                    if min(float(o.signed_distance_at(t, x, y, z)) for o in p.moving_obstacles) < p.separation_m:
+                    if edge_blocked(p, cur, j, p.start_time_s + l_acc / p.speed_m_s, t):
                         weights.append(0.0)
                         continue
                 n_j = p.deg_count[j] - 1
@@ -250,9 +262,8 @@ def slow_tail_repair(p, h, trail):
     def edge(i, j):
         return int(np.flatnonzero(p.nbr[i] == j)[0])
 
-    def blocked(j, t):
-        x, y, z = node_xy(p, j)
-        return min(float(o.signed_distance_at(t, x, y, z)) for o in p.moving_obstacles) < p.separation_m
+    def blocked(i, j, t_i, t_j):
+        return edge_blocked(p, i, j, t_i, t_j)
 
     lengths = p.length_m
     best_cost = sum(p.cost[i, edge(i, j)] for i, j in zip(trail[:-1], trail[1:]))
@@ -267,7 +278,8 @@ def slow_tail_repair(p, h, trail):
             options = []
             for d in range(p.nbr.shape[1]):
                 j = int(p.nbr[cur, d])
-                if j >= 0 and j not in path and not blocked(j, p.start_time_s + (length + float(lengths[cur, d])) / p.speed_m_s):
+                if j >= 0 and j not in path and not blocked(cur, j, p.start_time_s + length / p.speed_m_s,
+                                                               p.start_time_s + (length + float(lengths[cur, d])) / p.speed_m_s):
                     options.append((p.cost[cur, d] + h[j], d, j))
             if not options or len(path) > 500:
                 ok = False

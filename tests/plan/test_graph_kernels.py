@@ -124,3 +124,80 @@ def test_trace_path_and_path_edges__round_trip(hills_terrain, xy_of, ugv):
     assert nodes[0] == p.start and nodes[-1] == p.goal and (dirs >= 0).all()
     assert p.cost[nodes[:-1], dirs].sum() == pytest.approx(g[p.goal])
     assert len(gk.trace_path(np.full(p.n_nodes, -1, np.int32), p.start, p.goal)) == 0
+
+
+def _mov_array(obs):
+    return np.array([(o.x_m, o.y_m, o.z_m, o.vx_m_s, o.vy_m_s, o.vz_m_s, o.radius_m, o.t0_s,
+                      math.nan if o.height_m is None else o.height_m) for o in obs])
+
+
+def test_moving_edge_distance__sphere_is_the_exact_minimum_along_the_edge():
+    # the slow reference: sample the edge densely and take the smallest world distance
+    obs = [MovingObstacle(id="a", x_m=40.0, y_m=-30.0, z_m=5.0, vx_m_s=0.0, vy_m_s=3.0, radius_m=6.0, t0_s=1.0),
+           MovingObstacle(id="b", x_m=-50.0, y_m=0.0, z_m=0.0, vx_m_s=1.5, vy_m_s=0.5, vz_m_s=0.1, radius_m=2.0)]
+    mov = _mov_array(obs)
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 1.0, 4001)
+    for _ in range(100):
+        ti = rng.uniform(0, 20)
+        tj = ti + rng.uniform(1, 30)
+        pi = rng.uniform(-60, 60, 3) * (1, 1, 0.1)
+        pj = rng.uniform(-60, 60, 3) * (1, 1, 0.1)
+        pts = pi[None, :] + s[:, None] * (pj - pi)[None, :]
+        ts = ti + s * (tj - ti)
+        want = min(float(np.min(o.signed_distance_at(ts, pts[:, 0], pts[:, 1], pts[:, 2]))) for o in obs)
+        got = gk.moving_edge_distance(mov, ti, *pi, tj, *pj)
+        assert got <= want + 1e-9  # never misses the closest approach
+        assert got == pytest.approx(want, abs=0.05)  # and is that closest approach
+
+
+def test_moving_edge_distance__cylinder_matches_dense_sampling():
+    obs = [MovingObstacle(id="c", x_m=0.0, y_m=0.0, z_m=10.0, vx_m_s=2.0, vy_m_s=-1.0, radius_m=5.0, height_m=6.0)]
+    mov = _mov_array(obs)
+    rng = np.random.default_rng(4)
+    s = np.linspace(0.0, 1.0, 4001)
+    for _ in range(100):
+        ti, tj = 0.0, rng.uniform(1, 30)
+        pi = rng.uniform(-40, 40, 3) * (1, 1, 0.2) + (0, 0, 10)
+        pj = rng.uniform(-40, 40, 3) * (1, 1, 0.2) + (0, 0, 10)
+        pts = pi[None, :] + s[:, None] * (pj - pi)[None, :]
+        want = float(np.min(obs[0].signed_distance_at(ti + s * (tj - ti), pts[:, 0], pts[:, 1], pts[:, 2])))
+        got = gk.moving_edge_distance(mov, ti, *pi, tj, *pj)
+        if want > 0.0:
+            assert got == pytest.approx(want, abs=0.01)
+        else:  # inside: only the sign matters to a caller
+            assert got <= 0.01
+
+
+def _edge_and_node_clearance(ob, xyz, times):
+    s = np.linspace(0.0, 1.0, 400)
+    edge = math.inf
+    for k in range(len(times) - 1):
+        a, b = xyz[k], xyz[k + 1]
+        pts = a[None, :] + s[:, None] * (b - a)[None, :]
+        ts = times[k] + s * (times[k + 1] - times[k])
+        edge = min(edge, float(ob.signed_distance_at(ts, pts[:, 0], pts[:, 1], pts[:, 2]).min()))
+    node = float(ob.signed_distance_at(times, xyz[:, 0], xyz[:, 1], xyz[:, 2]).min())
+    return edge, node
+
+
+def test_planner_keeps_clear_of_an_obstacle_that_crosses_between_nodes(hills_terrain, xy_of, ugv):
+    # A fast, narrow obstacle sweeping north across the straight route half-way between two
+    # nodes, at the moment the vehicle is there: at every node time it is elsewhere.
+    t = hills_terrain(30, seed=5, amp_m=1.0)
+    start, goal = xy_of(t, 15, 0), xy_of(t, 15, 29)
+    free = plan(build_problem(t, ugv, start, goal), planner="astar")
+    k = len(free.times_s) // 2
+    (x0, y0, _), (x1, y1, _) = free.xyz_m[k], free.xyz_m[k + 1]
+    t_cross = 0.5 * (free.times_s[k] + free.times_s[k + 1])
+    v_north = 2.0 * ugv.vehicle.cruise_speed_m_s
+    ob = MovingObstacle(id="sweeper", x_m=0.5 * (x0 + x1), y_m=0.5 * (y0 + y1) - v_north * t_cross, z_m=0.0,
+                        vx_m_s=0.0, vy_m_s=v_north, radius_m=0.2 * t.resolution_m, height_m=1e6)
+    p = build_problem(t, ugv, start, goal, obstacles=[ob])
+    edge, node = _edge_and_node_clearance(ob, free.xyz_m, free.times_s)
+    assert node > p.separation_m and edge < 0.0  # the premise: node checks alone would pass it
+    for planner in ("astar", "gdgaco"):
+        r = plan(p, planner=planner, seed=1)
+        assert r.ok, r.reason
+        edge, _ = _edge_and_node_clearance(ob, r.xyz_m, r.times_s)
+        assert edge >= p.separation_m - 0.05, (planner, edge)
