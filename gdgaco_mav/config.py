@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
 from gdgaco_mav.errors import ConfigError
+from gdgaco_mav.fileio import read_text
 
 #: Where the shipped configuration lives (``GDGACO_CONFIG_DIR`` overrides it).
 CONFIG_DIR = Path(os.environ.get("GDGACO_CONFIG_DIR", Path(__file__).resolve().parents[1] / "config"))
@@ -318,17 +319,11 @@ def build(cls: type, table: dict[str, Any], where: str) -> Any:
 
 def read_toml(path: Path) -> dict[str, Any]:
     """Parse a TOML file; a missing file or a syntax error becomes a :class:`ConfigError`."""
+    text = read_text(path, error=ConfigError)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory, expected a TOML file") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

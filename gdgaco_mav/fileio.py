@@ -68,3 +68,18 @@ def _remove(tmp: str) -> None:
         os.unlink(tmp)
     except OSError:
         pass
+
+
+def read_text(path: str | os.PathLike[str], *, error: type[GdgacoError]) -> str:
+    """The UTF-8 text of ``path``; a missing, unreadable or binary file raises ``error`` in one line."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{p}: is a directory, expected a file") from None
+    except UnicodeDecodeError:
+        raise error(f"{p}: not a text file (invalid UTF-8)") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read: {exc.strerror}") from None

@@ -41,3 +41,17 @@ def test_atomic_write__missing_directory_is_one_typed_line(tmp_path):
 def test_atomic_write__a_directory_target_is_refused(tmp_path):
     with pytest.raises(MissionFileError, match="is a directory"):
         atomic_write_text(tmp_path, "x", error=MissionFileError)
+
+
+def test_read_text__missing_directory_and_binary_files_are_one_typed_line(tmp_path):
+    from gdgaco_mav.errors import ConfigError
+    from gdgaco_mav.fileio import read_text
+
+    (tmp_path / "bin.toml").write_bytes(b"\xff\xfe\x00 not utf-8")
+    (tmp_path / "ok.toml").write_text("a = 1\n")
+    assert read_text(tmp_path / "ok.toml", error=ConfigError) == "a = 1\n"
+    for name, fragment in (("none.toml", "no such file"), ("", "is a directory"),
+                           ("bin.toml", "not a text file")):
+        with pytest.raises(ConfigError) as info:
+            read_text(tmp_path / name, error=ConfigError)
+        assert fragment in str(info.value) and "\n" not in str(info.value)

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from gdgaco_mav.errors import MissionFileError
-from gdgaco_mav.fileio import atomic_write_text
+from gdgaco_mav.fileio import atomic_write_text, read_text
 from gdgaco_mav.mission.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
@@ -390,16 +390,7 @@ def read_mission(path: str | os.PathLike[str], *, autopilot: str = "ardupilot", 
     kind = _format_of(path)
     if autopilot not in AUTOPILOT_IDS:
         raise MissionFileError(f"{path}: autopilot: expected 'ardupilot' or 'px4', got {autopilot!r}")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionFileError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise MissionFileError(f"{path}: is a directory") from None
-    except UnicodeDecodeError:
-        raise MissionFileError(f"{path}: not a text file (invalid UTF-8)") from None
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read: {exc.strerror}") from None
+    text = read_text(path, error=MissionFileError)
     try:
         if kind == "plan":
             return _read_plan(path, text)

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from gdgaco_mav.errors import WorldFileError
+from gdgaco_mav.fileio import read_text
 
 _ARRAY_HEADER = re.compile(r"^\s*\[\[\s*([A-Za-z0-9_.\-]+)\s*\]\]")
 _TABLE_HEADER = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-]+)\s*\]")
@@ -37,16 +38,7 @@ class TomlDoc:
     @classmethod
     def read(cls, path: str | Path) -> "TomlDoc":
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise WorldFileError(f"{p}: no such file") from None
-        except IsADirectoryError:
-            raise WorldFileError(f"{p}: is a directory, expected a TOML file") from None
-        except UnicodeDecodeError:
-            raise WorldFileError(f"{p}: not UTF-8 text") from None
-        except OSError as exc:
-            raise WorldFileError(f"{p}: cannot read: {exc.strerror}") from None
+        text = read_text(p, error=WorldFileError)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
