@@ -32,10 +32,9 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[str], None], *,
     directory = out.parent if str(out.parent) else Path(".")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=directory)
-    except FileNotFoundError:
-        raise error(f"{label}: cannot write: directory {directory} does not exist") from None
     except OSError as exc:
-        raise error(f"{label}: cannot write: {exc.strerror}") from None
+        why = exc.strerror if directory.is_dir() else f"directory {directory} does not exist"
+        raise error(f"{label}: cannot write: {why}") from None
     os.close(fd)
     try:
         write(tmp)
