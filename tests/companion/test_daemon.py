@@ -1,0 +1,218 @@
+"""The companion daemon's state machine: fake clock, hand-made vehicle states, tracks and plans.
+
+Local frame of these tests: ``to_local(lat, lon, alt) = (lon, lat, alt)``, i.e. the vehicle
+state's lat/lon are read as metres north/east. The vehicle flies east along y = 0 at 100 m.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gdgaco_mav.companion.daemon import Candidate, Daemon, DaemonParams, DaemonState, Upload
+from gdgaco_mav.config import ThreatParams, load_vehicle
+from gdgaco_mav.link.telemetry import VehicleState
+from gdgaco_mav.mission.build import build_mission
+from gdgaco_mav.world.obstacles import MovingObstacle
+
+COPTER = load_vehicle("copter")
+SPEED = 10.0
+GOAL = (3000.0, 0.0)
+
+
+def to_local(lat, lon, alt):
+    return (lon, lat, alt)
+
+
+def state(x: float, y: float = 0.0, z: float = 100.0, **kw) -> VehicleState:
+    return VehicleState(system_id=1, lat_deg=y, lon_deg=x, alt_amsl_m=z, **kw)
+
+
+def candidate(now_s: float, points, *, clearance_ok: bool = True, tag: float = 0.0) -> Candidate:
+    p = np.asarray(points, dtype=float)
+    t = now_s + np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))]) / SPEED
+    # the mission's geodetic items are only carried (tag tells missions apart)
+    wps = [(50.0 + 1e-4 * i + tag, 8.5, 40.0) for i in range(len(p))]
+    mission = build_mission(wps, profile=COPTER, autopilot="ardupilot", home_alt_amsl_m=60.0)
+    seqs = tuple(it.seq for it in mission.route_items if it.command == 16)
+    return Candidate(mission=mission, route_xyz_m=p, route_t_s=t, route_seqs=seqs, clearance_ok=clearance_ok,
+                     problems=() if clearance_ok else ("segment 1: 12.0 m above the terrain < 20 m",),
+                     speed_m_s=SPEED)
+
+
+STRAIGHT = [(0, 0, 100), (1500, 0, 100), (3000, 0, 100)]
+DETOUR = [(0, 0, 100), (1000, 800, 100), (3000, 0, 100)]
+
+
+class FakePlanner:
+    """Returns what the test queued; records the calls."""
+
+    def __init__(self, initial=None, replans=()) -> None:
+        self.initial_answer = initial
+        self.replan_answers = list(replans)
+        self.initial_calls: list[float] = []
+        self.replan_calls: list[tuple[float, np.ndarray, list]] = []
+
+    def initial(self, now_s, position_xyz, tracks):
+        self.initial_calls.append(now_s)
+        return self.initial_answer(now_s) if callable(self.initial_answer) else self.initial_answer
+
+    def replan(self, now_s, position_xyz, remaining_xyz_m, remaining_t_s, tracks):
+        self.replan_calls.append((now_s, np.asarray(position_xyz), list(tracks)))
+        answer = self.replan_answers.pop(0) if self.replan_answers else []
+        return answer(now_s) if callable(answer) else answer
+
+
+PARAMS = DaemonParams(threat=ThreatParams(sensing_range_m=3000.0, cid_threshold=30.0, hold_s=0.0),
+                      vehicle_radius_m=0.5, clearance_m=10.0, min_interval_s=2.0, upload_retry_s=1.0)
+
+
+def head_on(now_s: float, *, y: float = 0.0, x: float = 700.0) -> MovingObstacle:
+    """Coming west at 40 m/s from ``x``: C_Id = distance / 40 < 30."""
+    return MovingObstacle(id="adsb:ABC123", x_m=x, y_m=y, z_m=100.0, vx_m_s=-40.0, vy_m_s=0.0, radius_m=10.0,
+                          t0_s=now_s)
+
+
+def flying(planner: FakePlanner) -> Daemon:
+    """A daemon whose first mission (STRAIGHT) is on the vehicle at t = 0."""
+    d = Daemon(planner, to_local=to_local, goal_xy=GOAL, params=PARAMS)
+    acts = d.step(0.0, state(0.0), [])
+    assert [a.reason for a in acts] == ["initial"] and d.state == DaemonState.UPLOADING
+    d.upload_done(0.1, True, state(0.0))
+    assert d.state == DaemonState.MONITORING
+    return d
+
+
+def test_step__waits_in_idle_for_a_position_then_plans_and_uploads_with_the_first_route_item_current():
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT))
+    d = Daemon(planner, to_local=to_local, goal_xy=GOAL, params=PARAMS)
+    assert d.step(0.0, VehicleState(system_id=1), []) == [] and d.state == DaemonState.IDLE
+    assert planner.initial_calls == []
+    acts = d.step(0.5, state(0.0), [])
+    assert len(acts) == 1 and isinstance(acts[0], Upload) and acts[0].reason == "initial"
+    assert acts[0].first_seq == 3  # home 0, takeoff 1, speed 2, first waypoint 3
+    assert d.state == DaemonState.UPLOADING and d.active is None
+    assert d.step(0.7, state(0.0), []) == []  # nothing new while the upload is outstanding
+    d.upload_done(0.8, True, state(0.0))
+    assert d.state == DaemonState.MONITORING and d.active.mission is acts[0].mission
+
+
+def test_step__low_cid_with_the_route_clear_does_not_replan():
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT))
+    d = flying(planner)
+    for k in range(10):
+        t = 1.0 + 0.5 * k
+        assert d.step(t, state(SPEED * t, mission_seq=3), [head_on(t, y=400.0)]) == []
+    assert planner.replan_calls == [] and d.state == DaemonState.MONITORING
+    assert d.counters.high_ticks == 0
+
+
+def test_step__high_threat_replans_from_the_current_position_and_uploads_the_checked_route():
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT),
+                          replans=[lambda t: [candidate(t, [(50, 0, 100)] + DETOUR[1:], tag=0.1)]])
+    d = flying(planner)
+    t = 5.0
+    acts = d.step(t, state(50.0, mission_seq=3), [head_on(t)])
+    assert len(planner.replan_calls) == 1
+    t_call, pos, tracks = planner.replan_calls[0]
+    assert t_call == t and pos.tolist() == [50.0, 0.0, 100.0] and [o.id for o in tracks] == ["adsb:ABC123"]
+    assert [a.reason for a in acts] == ["replan"] and acts[0].first_seq == 3
+    assert d.state == DaemonState.UPLOADING
+    d.upload_done(t + 0.2, True, state(52.0, mission_seq=3))
+    assert d.active.mission is acts[0].mission and d.counters.replans_uploaded == 1
+    assert d.state == DaemonState.MONITORING
+    # the new route is clear of the track: no further re-plan
+    assert d.step(t + 3.0, state(80.0, 20.0, mission_seq=3), [head_on(t + 3.0, x=580.0)]) == []
+    assert len(planner.replan_calls) == 1
+
+
+@pytest.mark.parametrize("answer, why", [
+    (lambda t: [], "no re-plan adopted"),
+    (lambda t: [candidate(t, [(50, 0, 100)] + DETOUR[1:], clearance_ok=False)], "clearance"),
+    (lambda t: [candidate(t, [(50, 0, 100)] + STRAIGHT[1:])], "predicted contact"),
+])
+def test_step__a_replan_that_fails_its_checks_holds_and_uploads_nothing(answer, why):
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT), replans=[answer, answer])
+    d = flying(planner)
+    first = d.active
+    assert d.step(5.0, state(50.0, mission_seq=3), [head_on(5.0)]) == []
+    assert d.state == DaemonState.HOLD and why in d.hold_reason
+    assert d.active is first and d.counters.replans_rejected == 1
+    # still HIGH: no new attempt before min_interval_s, then one
+    assert d.step(6.0, state(60.0, mission_seq=3), [head_on(6.0, x=660.0)]) == []
+    assert len(planner.replan_calls) == 1
+    assert d.step(7.5, state(75.0, mission_seq=3), [head_on(7.5, x=600.0)]) == []
+    assert len(planner.replan_calls) == 2 and d.state == DaemonState.HOLD and d.active is first
+    # the threat gone: back to monitoring with the same mission
+    assert d.step(9.0, state(90.0, mission_seq=3), []) == []
+    assert d.state == DaemonState.MONITORING and d.active is first
+
+
+def test_step__the_first_passing_candidate_is_uploaded():
+    bad = lambda t: candidate(t, [(50, 0, 100)] + STRAIGHT[1:])  # noqa: E731
+    good = lambda t: candidate(t, [(50, 0, 100)] + DETOUR[1:], tag=0.2)  # noqa: E731
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT), replans=[lambda t: [bad(t), good(t)]])
+    d = flying(planner)
+    acts = d.step(5.0, state(50.0, mission_seq=3), [head_on(5.0)])
+    assert len(acts) == 1 and acts[0].mission.items[3].x != d.active.mission.items[3].x
+
+
+def test_step__a_failed_upload_is_repeated_with_the_whole_mission():
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT),
+                          replans=[lambda t: [candidate(t, [(50, 0, 100)] + DETOUR[1:], tag=0.1)]])
+    d = flying(planner)
+    first = d.active
+    acts = d.step(5.0, state(50.0, mission_seq=3), [head_on(5.0)])
+    new = acts[0].mission
+    d.upload_done(5.3, False, state(53.0, mission_seq=3), "MAV_MISSION_ERROR")
+    assert d.state == DaemonState.UPLOADING and d.active is first and d.counters.uploads_failed == 1
+    assert d.step(5.5, state(55.0, mission_seq=3), [head_on(5.5)]) == []  # before upload_retry_s
+    again = d.step(6.4, state(64.0, mission_seq=3), [head_on(6.4)])
+    assert len(again) == 1 and again[0].reason == "retry" and again[0].mission is new
+    assert again[0].mission.items == new.items  # the whole mission, not the rest of it
+    d.upload_done(6.6, True, state(66.0, mission_seq=3))
+    assert d.active.mission is new and d.state == DaemonState.MONITORING and d.counters.replans_uploaded == 1
+    assert len(planner.replan_calls) == 1
+
+
+def test_step__done_when_the_last_route_item_is_reached_after_our_upload():
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT))
+    d = Daemon(planner, to_local=to_local, goal_xy=GOAL, params=PARAMS)
+    d.step(0.0, state(0.0, reached_seq=9), [])
+    d.upload_done(0.1, True, state(0.0, reached_seq=9))  # a stale report from an older mission
+    last = d.active.last_seq
+    assert last == 4
+    assert d.step(1.0, state(10.0, mission_seq=3, reached_seq=9), []) == [] and d.state == DaemonState.MONITORING
+    assert d.step(150.0, state(1500.0, mission_seq=4, reached_seq=3), []) == []
+    assert d.state == DaemonState.MONITORING
+    assert d.step(300.0, state(2990.0, 30.0, mission_seq=5, reached_seq=4), []) == []
+    assert d.state == DaemonState.DONE
+    assert d.step(301.0, state(2990.0, 30.0), [head_on(301.0, x=3200.0)]) == []
+    assert planner.replan_calls == []
+
+
+def test_step__done_within_the_arrival_radius_of_the_goal():
+    d = flying(FakePlanner(initial=lambda t: candidate(t, STRAIGHT)))
+    d.step(299.0, state(2990.0, 10.0, mission_seq=4), [])
+    assert d.state == DaemonState.MONITORING
+    d.step(300.0, state(2997.0, 1.0, mission_seq=4), [])
+    assert d.state == DaemonState.DONE
+
+
+def test_step__tracks_beyond_the_sensing_range_are_not_planned_around():
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT))
+    d = Daemon(planner, to_local=to_local, goal_xy=GOAL, params=PARAMS)
+    far = MovingObstacle(id="adsb:FAR", x_m=3300.0, y_m=0.0, z_m=100.0, vx_m_s=-3.0, vy_m_s=0.0, radius_m=10.0)
+    near = MovingObstacle(id="adsb:NEAR", x_m=2000.0, y_m=500.0, z_m=100.0, vx_m_s=0.0, vy_m_s=3.0, radius_m=10.0)
+    assert [o.id for o in d.sensed(np.array([0.0, 0.0, 100.0]), [far, near], 0.0)] == ["adsb:NEAR"]
+
+
+def test_step__an_initial_plan_that_fails_its_checks_is_not_uploaded():
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT, clearance_ok=False))
+    d = Daemon(planner, to_local=to_local, goal_xy=GOAL, params=PARAMS)
+    assert d.step(0.0, state(0.0), []) == []
+    assert d.state == DaemonState.HOLD and "clearance" in d.hold_reason and d.active is None
+    assert d.step(1.0, state(0.0), []) == [] and len(planner.initial_calls) == 1  # retried after min_interval_s
+    planner.initial_answer = lambda t: candidate(t, STRAIGHT)
+    acts = d.step(2.5, state(0.0), [])
+    assert [a.reason for a in acts] == ["initial"] and len(planner.initial_calls) == 2
