@@ -20,7 +20,7 @@ from gdgaco_mav import __version__
 from gdgaco_mav.errors import GdgacoError
 
 #: Sub-commands in the order ``--help`` lists them (module names under gdgaco_mav.commands).
-COMMANDS: tuple[str, ...] = ("terrain", "simulate", "plan", "upload", "download")
+COMMANDS: tuple[str, ...] = ("terrain", "simulate", "plan", "upload", "download", "companion")
 
 _NEGATIVE_VALUE = re.compile(r"^-[\d.]")
 

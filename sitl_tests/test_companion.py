@@ -1,0 +1,82 @@
+"""The companion daemon (``gdgaco-mav companion``) against the fake autopilot flying the copter
+traffic scenario: the first plan cannot know the slow drone on its track (outside the sensing
+range at take-off); the daemon must re-plan in flight, upload and verify the new mission, and the
+autopilot's truth record must show no contact with it."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from gdgaco_mav.cli import main
+from sitl_tests.conftest import COPTER_SCENARIO, REPO_ROOT
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+
+SPEEDUP = 30.0
+SLOW3 = "3C6A11"
+
+CONFIG = """
+[planner]
+ants = 10
+iterations = 30
+stall_iterations = 8
+
+[threat]
+sensing_range_m = 3000.0   # the scenario's sensor: SLOW3 starts 3.3 km ahead, outside it
+cid_threshold = 30.0
+track_expiry_s = 60.0      # daemon-clock seconds: ADS-B arrives every SPEEDUP/2 simulated s
+# ADS-B carries no size: the radius the daemon gives every track. The first mission (around the
+# mast) passes SLOW3 ~64 m centre to centre: clear for the default 30 m, a conflict for 80 m.
+traffic_radius_m = 80.0
+"""
+
+MAST = """
+[[cylinder]]
+id = "radio-mast"
+lat_deg = 50.1400
+lon_deg = 8.5300
+radius_m = 60.0
+top_agl_m = 150.0
+"""
+
+
+def _truth(path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _min_sep(rows: list[dict], oid: str) -> float:
+    return min(s["separation_m"] for r in rows for s in r["separations"] if s["id"] == oid)
+
+
+def test_companion__replans_in_flight_around_the_overtaken_drone_and_reaches_the_goal(start_autopilot, tmp_path,
+                                                                                    capsys):
+    truth = tmp_path / "truth.jsonl"
+    ap = start_autopilot(COPTER_SCENARIO, speedup=SPEEDUP, truth=truth)
+    cfg = tmp_path / "companion.toml"
+    cfg.write_text(CONFIG)
+    obstacles = tmp_path / "mast.toml"
+    obstacles.write_text(MAST)
+    dem = REPO_ROOT / "gdgaco_mav" / "data" / "taunus_srtm3_N50E008_crop.tif"
+    code = main(["companion", "--connect", ap.url, "--dem", str(dem), "--goal", "50.16,8.56", "--vehicle", "copter",
+                 "--config", str(cfg), "--obstacles", str(obstacles), "--margin", "1000", "--resolution", "90",
+                 "--seed", "2", "--arm-and-start", "--time-scale", str(SPEEDUP), "--max-time", "55"])
+    out = capsys.readouterr().out
+    m = re.search(r"companion: (\w+), (\d+) uploads \((\d+) re-plans uploaded, (\d+) rejected, (\d+) failed", out)
+    assert m is not None, out
+    state, uploads, replans = m.group(1), int(m.group(2)), int(m.group(3))
+    rows = _truth(truth)
+    sep = _min_sep(rows, SLOW3)
+    print(f"state {state}, uploads {uploads}, re-plans {replans}, min separation SLOW3 {sep:.1f} m, "
+          f"all {min(r['min_separation_m'] for r in rows):.1f} m")
+    assert code == 0 and state == "done"
+    assert replans >= 1 and uploads == 1 + replans
+    # the mission on the vehicle is the last verified one: its goal is the scenario's goal
+    items = ap.call(lambda core: list(core.mission.items))
+    wps = [it for it in items[1:] if it.command == 16]
+    assert abs(wps[-1].x / 1e7 - 50.16) < 1e-6 and abs(wps[-1].y / 1e7 - 8.56) < 1e-6
+    assert sep > 0.0  # never in contact with the overtaken drone
+    assert all(r["min_separation_m"] > 0.0 for r in rows)
+    assert all(r["static_clearance_m"] > 0.0 for r in rows)
