@@ -1,7 +1,8 @@
 """The companion daemon (``gdgaco-mav companion``) against the fake autopilot flying the copter
-traffic scenario: the first plan cannot know the slow drone on its track (outside the sensing
-range at take-off); the daemon must re-plan in flight, upload and verify the new mission, and the
-autopilot's truth record must show no contact with it."""
+traffic scenario at 30x: the first plan cannot know the slow drone on its track (outside the
+sensing range at take-off); the daemon must re-plan in flight, upload and verify the new mission,
+reach the goal, and the autopilot's truth record must show no contact with the overtaken drone
+(or any other traffic, or the mast)."""
 
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ sensing_range_m = 3000.0   # the scenario's sensor: SLOW3 starts 3.3 km ahead, o
 cid_threshold = 30.0
 track_expiry_s = 60.0      # daemon-clock seconds: ADS-B arrives every SPEEDUP/2 simulated s
 # ADS-B carries no size: the radius the daemon gives every track. The first mission (around the
-# mast) passes SLOW3 ~64 m centre to centre: clear for the default 30 m, a conflict for 80 m.
+# mast) passes HEAD2 ~87 m and SLOW3 ~64 m centre to centre: clear for the default 30 m (no
+# re-plan at all), conflicts for 80 m (safety radius 90.5 m with the copter's clearance).
 traffic_radius_m = 80.0
 """
 
@@ -51,8 +53,8 @@ def _min_sep(rows: list[dict], oid: str) -> float:
     return min(s["separation_m"] for r in rows for s in r["separations"] if s["id"] == oid)
 
 
-def test_companion__replans_in_flight_around_the_overtaken_drone_and_reaches_the_goal(start_autopilot, tmp_path,
-                                                                                    capsys):
+def test_companion__replans_in_flight_with_verified_uploads_and_keeps_clear_of_the_overtaken_drone(
+        start_autopilot, tmp_path, capsys):
     truth = tmp_path / "truth.jsonl"
     ap = start_autopilot(COPTER_SCENARIO, speedup=SPEEDUP, truth=truth)
     cfg = tmp_path / "companion.toml"
