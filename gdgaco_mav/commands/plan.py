@@ -208,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
         "min_agl_m": round(route.min_agl_m, 2) if profile.is_air else None,
         "max_agl_m": round(route.max_agl_m, 2) if profile.is_air else None,
         "max_slope_deg": round(route.max_slope_deg, 2),
-        "duration_s": round(float(route.times_s[-1]), 1),
+        "duration_s": round(float(route.times_s[-1] - route.times_s[0]), 1),
         "path": {"cells": int(result.cells.shape[0]), "length_m": round(result.length_m, 2),
                  "energy_j": round(result.energy_j, 1), "turns": result.turns,
                  "min_clearance_m": _finite_or_none(result.min_clearance_m), "iterations": result.iterations},
@@ -264,7 +264,7 @@ def _draw_obstacles(ax, obstacles, route) -> list:
         elif isinstance(ob, MovingObstacle):
             n_moving += 1
             t_end = float(route.times_s[-1])
-            tt = np.linspace(0.0, t_end, 400)
+            tt = np.linspace(float(route.times_s[0]), t_end, 400)
             vx = np.interp(tt, route.times_s, route.xyz_m[:, 0])
             vy = np.interp(tt, route.times_s, route.xyz_m[:, 1])
             px, py, _ = ob.position_at(tt)

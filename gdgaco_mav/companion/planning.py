@@ -119,7 +119,7 @@ class RoutePlanner:
         if len(seqs) != route.n_waypoints - 1:
             raise AssertionError(f"{len(seqs)} waypoint items for {route.n_waypoints - 1} route points")
         return Candidate(mission=mission, route_xyz_m=np.asarray(route.xyz_m, dtype=float),
-                         route_t_s=now_s + np.asarray(route.times_s, dtype=float),  # its times start at 0
+                         route_t_s=np.asarray(route.times_s, dtype=float),
                          route_seqs=seqs,
                          clearance_ok=bool(route.safe), problems=tuple(route.problems),
                          speed_m_s=float(self.profile.vehicle.cruise_speed_m_s))

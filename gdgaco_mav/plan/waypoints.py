@@ -57,7 +57,7 @@ class WaypointRoute:
 
     xyz_m: np.ndarray = field(repr=False)  #: (k, 3) x east, y north, z altitude AMSL
     ground_m: np.ndarray = field(repr=False)  #: (k,) terrain height under each waypoint
-    times_s: np.ndarray = field(repr=False)  #: (k,) arrival time at each waypoint
+    times_s: np.ndarray = field(repr=False)  #: (k,) arrival time at each waypoint, s (from ``start_time_s``, like PlanResult.times_s)
     path_index: np.ndarray = field(repr=False)  #: (k,) index of each waypoint in the input path
     length_m: float  #: surface length (UGV) or 3-D flight length (copter)
     energy_j: float
@@ -370,7 +370,7 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, p
             energy += float(multirotor_edge_energy_j(0.0, -(xyz[-1, 2] - ground[idx[-1]]), **kw))
     else:
         agl_min = agl_max = 0.0
-    return WaypointRoute(xyz_m=xyz, ground_m=ground[idx].copy(), times_s=np.asarray(times), path_index=np.asarray(idx),
+    return WaypointRoute(xyz_m=xyz, ground_m=ground[idx].copy(), times_s=chk.start_time_s + np.asarray(times), path_index=np.asarray(idx),
                          length_m=length, energy_j=energy, min_clearance_m=clearance,
                          min_agl_m=float(agl_min) if math.isfinite(agl_min) else 0.0,
                          max_agl_m=float(agl_max) if math.isfinite(agl_max) else 0.0,

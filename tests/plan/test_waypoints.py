@@ -248,3 +248,13 @@ def test_clear_route_has_no_problems(terrain_of, ugv):
     t = terrain_of(np.full((20, 20), 50.0))
     route = path_to_waypoints(_cells_path(t, [(5, c) for c in range(2, 12)]), terrain=t, profile=ugv)
     assert route.safe and route.valid and route.problems == ()
+
+
+def test_times_count_from_the_start_time_like_the_planner_s(terrain_of, ugv):
+    # mid-flight re-plans pass the current time; the route's times must be on that clock, as
+    # PlanResult.times_s is, or they are compared with traffic predictions at the wrong times
+    t = terrain_of(np.full((20, 20), 50.0))
+    path = _cells_path(t, [(5, c) for c in range(2, 18)])
+    route = path_to_waypoints(path, terrain=t, profile=ugv, start_time_s=1000.0)
+    assert route.times_s[0] == pytest.approx(1000.0)
+    assert route.times_s[-1] == pytest.approx(1000.0 + 15 * 30.0 / ugv.vehicle.cruise_speed_m_s)
