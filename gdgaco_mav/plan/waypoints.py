@@ -42,10 +42,9 @@ from typing import Sequence
 import numpy as np
 
 from gdgaco_mav.config import VehicleProfile
-from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j, multirotor_edge_time_s
-from gdgaco_mav.geo.slope import traversable_mask
+from gdgaco_mav.energy.models import multirotor_edge_energy_j
 from gdgaco_mav.geo.terrain import Terrain
-from gdgaco_mav.world.obstacles import MovingObstacle, static_signed_distance
+from gdgaco_mav.plan.validity import ValidityChecker
 
 #: direction change (rad) below which consecutive path steps count as one straight run
 _STRAIGHT_RAD = 1e-6
@@ -73,123 +72,6 @@ class WaypointRoute:
     @property
     def n_waypoints(self) -> int:
         return int(self.xyz_m.shape[0])
-
-
-@dataclass(frozen=True, slots=True)
-class _Seg:
-    """Samples along one straight segment and what they tell."""
-
-    x: np.ndarray
-    y: np.ndarray
-    z: np.ndarray
-    ground: np.ndarray
-    horizontal_m: float
-    duration_s: float
-    clearance_m: float
-    agl_min_m: float
-    agl_max_m: float
-    slope_max_deg: float
-    cells_ok: bool
-
-
-class _Checker:
-    def __init__(self, terrain: Terrain, profile: VehicleProfile, obstacles: Sequence, start_time_s: float) -> None:
-        self.terrain = terrain
-        self.profile = profile
-        self.air = profile.is_air
-        self.static = tuple(o for o in obstacles if not isinstance(o, MovingObstacle))
-        self.moving = tuple(o for o in obstacles if isinstance(o, MovingObstacle))
-        self.sep_m = float(profile.vehicle.radius_m + profile.vehicle.clearance_m)
-        self.speed = float(profile.vehicle.cruise_speed_m_s)
-        self.step_m = 0.5 * float(terrain.resolution_m)
-        self.start_time_s = float(start_time_s)
-        self.mask = None if self.air else traversable_mask(terrain, profile.vehicle)
-        self.max_slope = math.tan(math.radians(profile.vehicle.max_slope_deg))
-
-    def duration_s(self, horizontal_m: float, dz_m: float, surface_m: float) -> float:
-        if self.air:
-            a = self.profile.air
-            return float(multirotor_edge_time_s(horizontal_m, dz_m, speed_m_s=self.speed,
-                                                climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s))
-        return surface_m / self.speed
-
-    def segment(self, p: np.ndarray, q: np.ndarray, t0_s: float) -> _Seg:
-        horizontal = float(math.hypot(q[0] - p[0], q[1] - p[1]))
-        n = max(2, int(math.ceil(horizontal / self.step_m)) + 1)
-        s = np.linspace(0.0, 1.0, n)
-        x = p[0] + (q[0] - p[0]) * s
-        y = p[1] + (q[1] - p[1]) * s
-        ground = np.asarray(self.terrain.height_at(x, y), dtype=float)
-        z = p[2] + (q[2] - p[2]) * s if self.air else ground
-        ds = horizontal / (n - 1)
-        dh = np.diff(ground)
-        surface = float(np.sum(np.hypot(ds, dh))) if not self.air else horizontal
-        duration = self.duration_s(horizontal, float(q[2] - p[2]), surface)
-        clearance = math.inf
-        if self.static:
-            clearance = float(np.min(static_signed_distance(self.static, x, y, z)))
-        if self.moving:
-            t = self.start_time_s + t0_s + duration * s
-            for ob in self.moving:
-                clearance = min(clearance, float(np.min(ob.signed_distance_at(t, x, y, z))),
-                                self._closest_approach(ob, x, y, z, s, t))
-        agl = z - ground
-        slope = float(np.degrees(np.arctan(np.max(np.abs(dh)) / ds))) if ds > 0 and n > 1 else 0.0
-        cells_ok = True
-        if self.mask is not None:
-            r, c = self.terrain.xy_to_cell(x, y)
-            r = np.clip(np.asarray(r), 0, self.mask.shape[0] - 1)
-            c = np.clip(np.asarray(c), 0, self.mask.shape[1] - 1)
-            cells_ok = bool(np.all(self.mask[r, c]))
-        return _Seg(x=x, y=y, z=z, ground=ground, horizontal_m=horizontal, duration_s=duration,
-                    clearance_m=clearance, agl_min_m=float(np.min(agl)), agl_max_m=float(np.max(agl)),
-                    slope_max_deg=slope, cells_ok=cells_ok)
-
-    def energy_j(self, seg: _Seg) -> tuple[float, float]:
-        """(length, energy) of a sampled segment: UGV surface length and eq. 5-9 over the
-        samples; copter 3-D length and the multirotor model."""
-        veh = self.profile.vehicle
-        if self.air:
-            a = self.profile.air
-            dz = float(seg.z[-1] - seg.z[0])
-            e = multirotor_edge_energy_j(seg.horizontal_m, dz, speed_m_s=veh.cruise_speed_m_s,
-                                         climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s,
-                                         mass_kg=veh.mass_kg, params=self.profile.multirotor_energy)
-            return math.hypot(seg.horizontal_m, dz), float(e)
-        ds = seg.horizontal_m / (seg.x.size - 1)
-        dh = np.diff(seg.ground)
-        pieces = np.hypot(ds, dh)
-        e = ground_edge_energy_j(pieces, np.arctan2(dh, ds), speed_m_s=veh.cruise_speed_m_s, mass_kg=veh.mass_kg,
-                                 params=self.profile.ground_energy)
-        return float(np.sum(pieces)), float(np.sum(e))
-
-    @staticmethod
-    def _closest_approach(ob: MovingObstacle, x: np.ndarray, y: np.ndarray, z: np.ndarray, s: np.ndarray,
-                          t: np.ndarray) -> float:
-        """Signed distance at the moment of closest approach between the samples: vehicle and
-        obstacle both move linearly along the segment, so the least centre distance (horizontal
-        for columns and cylinders, 3-D for spheres) is at an analytic fraction s*."""
-        ox, oy, oz = ob.position_at(t[[0, -1]])
-        r0 = np.array([x[0] - ox[0], y[0] - oy[0], z[0] - oz[0]])
-        dr = np.array([x[-1] - ox[1], y[-1] - oy[1], z[-1] - oz[1]]) - r0
-        if ob.height_m is not None:  # vertical extent: the horizontal approach decides
-            r0[2] = dr[2] = 0.0
-        denom = float(dr @ dr)
-        s_star = 0.0 if denom <= 0.0 else min(1.0, max(0.0, -float(r0 @ dr) / denom))
-        ts = t[0] + (t[-1] - t[0]) * s_star
-        xs, ys, zs = (float(np.interp(s_star, s, v)) for v in (x, y, z))
-        return float(ob.signed_distance_at(ts, xs, ys, zs))
-
-    def valid(self, seg: _Seg, *, ceiling: bool = True) -> bool:
-        """Safety checks of a segment; ``ceiling``: also the copter's ``max_agl_m`` (used to
-        limit shortcuts; the planner's own edges may exceed it over a dip between nodes)."""
-        if seg.clearance_m < self.sep_m:
-            return False
-        if self.air:
-            a = self.profile.air
-            high_ok = seg.agl_max_m <= a.max_agl_m + 1e-6 or not ceiling
-            return seg.agl_min_m >= a.min_agl_m - 1e-6 and high_ok
-        return seg.cells_ok and seg.slope_max_deg <= self.profile.vehicle.max_slope_deg + 1e-9
 
 
 def _turn_points(xy: np.ndarray) -> np.ndarray:
@@ -233,7 +115,7 @@ def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehiclePr
         pts[0, :2] = start_xy
     if goal_xy is not None:
         pts[-1, :2] = goal_xy
-    chk = _Checker(terrain, profile, obstacles, start_time_s)
+    chk = ValidityChecker(terrain, profile, obstacles, start_time_s)
     ground = np.asarray(terrain.height_at(pts[:, 0], pts[:, 1]), dtype=float)
     if profile.is_air:
         assert profile.air is not None
@@ -281,7 +163,7 @@ def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehiclePr
     return _route(idx, pts, ground, chk, profile)
 
 
-def _raise_altitudes(idx: list[int], z: np.ndarray, pts: np.ndarray, chk: _Checker, profile: VehicleProfile) -> None:
+def _raise_altitudes(idx: list[int], z: np.ndarray, pts: np.ndarray, chk: ValidityChecker, profile: VehicleProfile) -> None:
     """Raise both ends of every segment whose terrain clearance dips below min_agl (in place)."""
     min_agl = profile.air.min_agl_m
     for _ in range(50):
@@ -299,7 +181,7 @@ def _raise_altitudes(idx: list[int], z: np.ndarray, pts: np.ndarray, chk: _Check
             return
 
 
-def _finalise(keep: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker,
+def _finalise(keep: list[int], pts: np.ndarray, ground: np.ndarray, chk: ValidityChecker,
               profile: VehicleProfile) -> list[int]:
     """Fix altitudes, re-check every segment, undo shortcuts that fail; returns the indices."""
     idx = list(keep)
@@ -333,7 +215,7 @@ def _finalise(keep: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checke
     return idx
 
 
-def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, profile: VehicleProfile) -> WaypointRoute:
+def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: ValidityChecker, profile: VehicleProfile) -> WaypointRoute:
     veh = profile.vehicle
     xyz = pts[idx].copy()
     times = [0.0]
@@ -345,13 +227,13 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: _Checker, p
     for a, b in zip(range(len(idx) - 1), range(1, len(idx))):
         seg = chk.segment(xyz[a], xyz[b], times[-1])
         where = f"segment {a + 1} (waypoint {a + 1} to {b + 1}, t={times[-1]:.0f} s)"
-        if seg.clearance_m < chk.sep_m:
+        if not chk.obstacles_ok(seg):
             problems.append(f"{where}: obstacle clearance {seg.clearance_m:.1f} m < {chk.sep_m:.1f} m")
             safe = False
-        if profile.is_air and seg.agl_min_m < profile.air.min_agl_m - 1e-6:
+        if not chk.terrain_safe(seg):
             problems.append(f"{where}: {seg.agl_min_m:.1f} m above terrain < {profile.air.min_agl_m:g} m")
             safe = False
-        if not profile.is_air and not (seg.cells_ok and seg.slope_max_deg <= veh.max_slope_deg + 1e-9):
+        if not profile.is_air and not chk.terrain_ok(seg):
             problems.append(f"{where}: outside the slope band (steepest {seg.slope_max_deg:.1f} deg)")
         times.append(times[-1] + seg.duration_s)
         clearance = min(clearance, seg.clearance_m)

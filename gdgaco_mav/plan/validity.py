@@ -1,0 +1,214 @@
+"""The one validity checker: is this segment / timed route safe? (OMPL's state and motion validators)
+
+:class:`ValidityChecker` is built once per (terrain, vehicle profile, obstacles, clock origin) and
+answers for every caller — the waypoint reduction (:mod:`gdgaco_mav.plan.waypoints`), the
+daemon's checks of a candidate before upload, and the simulation's truth figures — with one
+sampling and one timing model:
+
+* :meth:`ValidityChecker.segment` samples a straight segment at half the DEM resolution, times it
+  with the vehicle's own model (ground: surface length at cruise speed; copter: the multirotor
+  edge time with climb/descent rates) starting at ``start_time_s + t0_s``, and measures the
+  obstacle clearance (static at the samples; moving at the samples *and* at the exact closest
+  approach between them), the height above terrain and the slope along it;
+* :meth:`ValidityChecker.terrain_ok` is the terrain part of the verdict (copter: clearance above
+  ground within ``[min_agl_m, max_agl_m]``; UGV: every crossed cell in the slope band and the
+  slope between samples at most ``max_slope_deg``) — the one place where terrain is judged;
+* :meth:`ValidityChecker.obstacles_ok` is the obstacle part (clearance ≥ radius + clearance);
+* :meth:`ValidityChecker.valid` is both;
+* :meth:`ValidityChecker.check_route` checks every segment of a timed route (waypoints with
+  arrival times) and reports the least clearance and each failed check as a line of text.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from gdgaco_mav.config import VehicleProfile
+from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j, multirotor_edge_time_s
+from gdgaco_mav.geo.slope import traversable_mask
+from gdgaco_mav.geo.terrain import Terrain
+from gdgaco_mav.world.obstacles import MovingObstacle, static_signed_distance
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """Samples along one straight segment and what they tell."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    ground: np.ndarray
+    horizontal_m: float
+    duration_s: float
+    clearance_m: float
+    agl_min_m: float
+    agl_max_m: float
+    slope_max_deg: float
+    cells_ok: bool
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RouteCheck:
+    """Verdict on a whole timed route."""
+
+    safe: bool  #: obstacle clearance and (copter) terrain clearance hold on every segment
+    min_clearance_m: float  #: least obstacle clearance along the route (inf: no obstacle)
+    min_agl_m: float
+    problems: tuple[str, ...] = field(default=())
+
+
+class ValidityChecker:
+    """Segment and route validity for one vehicle over one terrain among obstacles (see module)."""
+
+    def __init__(self, terrain: Terrain, profile: VehicleProfile, obstacles: Sequence = (),
+                 start_time_s: float = 0.0) -> None:
+        self.terrain = terrain
+        self.profile = profile
+        self.air = profile.is_air
+        self.static = tuple(o for o in obstacles if not isinstance(o, MovingObstacle))
+        self.moving = tuple(o for o in obstacles if isinstance(o, MovingObstacle))
+        self.sep_m = float(profile.vehicle.radius_m + profile.vehicle.clearance_m)
+        self.speed = float(profile.vehicle.cruise_speed_m_s)
+        self.step_m = 0.5 * float(terrain.resolution_m)
+        self.start_time_s = float(start_time_s)
+        self.mask = None if self.air else traversable_mask(terrain, profile.vehicle)
+
+    def with_obstacles(self, obstacles: Sequence, start_time_s: float | None = None) -> "ValidityChecker":
+        """The same checker against another set of obstacles (the traffic of another moment)."""
+        other = object.__new__(ValidityChecker)
+        for k, v in self.__dict__.items():
+            setattr(other, k, v)
+        other.static = tuple(o for o in obstacles if not isinstance(o, MovingObstacle))
+        other.moving = tuple(o for o in obstacles if isinstance(o, MovingObstacle))
+        if start_time_s is not None:
+            other.start_time_s = float(start_time_s)
+        return other
+
+    # -- timing ----------------------------------------------------------------------------
+    def duration_s(self, horizontal_m: float, dz_m: float, surface_m: float) -> float:
+        if self.air:
+            a = self.profile.air
+            return float(multirotor_edge_time_s(horizontal_m, dz_m, speed_m_s=self.speed,
+                                                climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s))
+        return surface_m / self.speed
+
+    # -- one segment -----------------------------------------------------------------------
+    def segment(self, p: np.ndarray, q: np.ndarray, t0_s: float) -> Segment:
+        """Sample p→q (x, y, z AMSL; a UGV's z is taken from the terrain), entered at
+        ``start_time_s + t0_s``."""
+        horizontal = float(math.hypot(q[0] - p[0], q[1] - p[1]))
+        n = max(2, int(math.ceil(horizontal / self.step_m)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        x = p[0] + (q[0] - p[0]) * s
+        y = p[1] + (q[1] - p[1]) * s
+        ground = np.asarray(self.terrain.height_at(x, y), dtype=float)
+        z = p[2] + (q[2] - p[2]) * s if self.air else ground
+        ds = horizontal / (n - 1)
+        dh = np.diff(ground)
+        surface = float(np.sum(np.hypot(ds, dh))) if not self.air else horizontal
+        duration = self.duration_s(horizontal, float(q[2] - p[2]), surface)
+        clearance = math.inf
+        if self.static:
+            clearance = float(np.min(static_signed_distance(self.static, x, y, z)))
+        if self.moving:
+            t = self.start_time_s + t0_s + duration * s
+            for ob in self.moving:
+                clearance = min(clearance, float(np.min(ob.signed_distance_at(t, x, y, z))),
+                                self._closest_approach(ob, x, y, z, s, t))
+        agl = z - ground
+        slope = float(np.degrees(np.arctan(np.max(np.abs(dh)) / ds))) if ds > 0 and n > 1 else 0.0
+        return Segment(x=x, y=y, z=z, ground=ground, horizontal_m=horizontal, duration_s=duration,
+                       clearance_m=clearance, agl_min_m=float(np.min(agl)), agl_max_m=float(np.max(agl)),
+                       slope_max_deg=slope, cells_ok=self._cells_ok(x, y))
+
+    def _cells_ok(self, x: np.ndarray, y: np.ndarray) -> bool:
+        if self.mask is None:
+            return True
+        r, c = self.terrain.xy_to_cell(x, y)
+        r = np.clip(np.asarray(r), 0, self.mask.shape[0] - 1)
+        c = np.clip(np.asarray(c), 0, self.mask.shape[1] - 1)
+        return bool(np.all(self.mask[r, c]))
+
+    @staticmethod
+    def _closest_approach(ob: MovingObstacle, x: np.ndarray, y: np.ndarray, z: np.ndarray, s: np.ndarray,
+                          t: np.ndarray) -> float:
+        """Signed distance at the moment of closest approach between the samples: vehicle and
+        obstacle both move linearly along the segment, so the least centre distance (horizontal
+        for cylinders, 3-D for spheres) is at an analytic fraction s*."""
+        ox, oy, oz = ob.position_at(t[[0, -1]])
+        r0 = np.array([x[0] - ox[0], y[0] - oy[0], z[0] - oz[0]])
+        dr = np.array([x[-1] - ox[1], y[-1] - oy[1], z[-1] - oz[1]]) - r0
+        if ob.height_m is not None:  # vertical extent: the horizontal approach decides
+            r0[2] = dr[2] = 0.0
+        denom = float(dr @ dr)
+        s_star = 0.0 if denom <= 0.0 else min(1.0, max(0.0, -float(r0 @ dr) / denom))
+        ts = t[0] + (t[-1] - t[0]) * s_star
+        xs, ys, zs = (float(np.interp(s_star, s, v)) for v in (x, y, z))
+        return float(ob.signed_distance_at(ts, xs, ys, zs))
+
+    # -- verdicts --------------------------------------------------------------------------
+    def terrain_ok(self, seg: Segment, *, ceiling: bool = True) -> bool:
+        """The terrain check of a segment: copter within [min_agl_m, max_agl_m] above the
+        terrain (``ceiling=False`` drops the upper bound), UGV inside the slope band."""
+        if self.air:
+            a = self.profile.air
+            high_ok = seg.agl_max_m <= a.max_agl_m + 1e-6 or not ceiling
+            return seg.agl_min_m >= a.min_agl_m - 1e-6 and high_ok
+        return seg.cells_ok and seg.slope_max_deg <= self.profile.vehicle.max_slope_deg + 1e-9
+
+    def terrain_safe(self, seg: Segment) -> bool:
+        """The safety-critical part of the terrain check (copter: not below ``min_agl_m``; a
+        UGV's slope band is a validity, not a collision, matter)."""
+        return not self.air or seg.agl_min_m >= self.profile.air.min_agl_m - 1e-6
+
+    def obstacles_ok(self, seg: Segment) -> bool:
+        return seg.clearance_m >= self.sep_m
+
+    def valid(self, seg: Segment, *, ceiling: bool = True) -> bool:
+        """Safety checks of a segment; ``ceiling``: also the copter's ``max_agl_m`` (used to
+        limit shortcuts; the planner's own edges may exceed it over a dip between nodes)."""
+        return self.obstacles_ok(seg) and self.terrain_ok(seg, ceiling=ceiling)
+
+    def energy_j(self, seg: Segment) -> tuple[float, float]:
+        """(length, energy) of a sampled segment: UGV surface length and eq. 5-9 over the
+        samples; copter 3-D length and the multirotor model."""
+        veh = self.profile.vehicle
+        if self.air:
+            a = self.profile.air
+            dz = float(seg.z[-1] - seg.z[0])
+            e = multirotor_edge_energy_j(seg.horizontal_m, dz, speed_m_s=veh.cruise_speed_m_s,
+                                         climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s,
+                                         mass_kg=veh.mass_kg, params=self.profile.multirotor_energy)
+            return math.hypot(seg.horizontal_m, dz), float(e)
+        ds = seg.horizontal_m / (seg.x.size - 1)
+        dh = np.diff(seg.ground)
+        pieces = np.hypot(ds, dh)
+        e = ground_edge_energy_j(pieces, np.arctan2(dh, ds), speed_m_s=veh.cruise_speed_m_s, mass_kg=veh.mass_kg,
+                                 params=self.profile.ground_energy)
+        return float(np.sum(pieces)), float(np.sum(e))
+
+    # -- a timed route ---------------------------------------------------------------------
+    def check_route(self, xyz_m: np.ndarray, *, start_time_s: float | None = None) -> RouteCheck:
+        """Check each segment of a route flown from its first point, entered at
+        ``start_time_s`` (default: the checker's), timed by this checker's model."""
+        chk = self if start_time_s is None else self.with_obstacles(self.static + self.moving, start_time_s)
+        pts = np.asarray(xyz_m, dtype=float)
+        t_s = 0.0
+        clearance, agl_min = math.inf, math.inf
+        problems: list[str] = []
+        for a in range(pts.shape[0] - 1):
+            seg = chk.segment(pts[a], pts[a + 1], t_s)
+            where = f"segment {a + 1} (t={chk.start_time_s + t_s:.0f} s)"
+            if not chk.obstacles_ok(seg):
+                problems.append(f"{where}: obstacle clearance {seg.clearance_m:.1f} m < {chk.sep_m:.1f} m")
+            if not chk.terrain_safe(seg):
+                problems.append(f"{where}: {seg.agl_min_m:.1f} m above terrain < {chk.profile.air.min_agl_m:g} m")
+            clearance = min(clearance, seg.clearance_m)
+            agl_min = min(agl_min, seg.agl_min_m)
+            t_s += seg.duration_s
+        return RouteCheck(safe=not problems, min_clearance_m=clearance,
+                          min_agl_m=agl_min if math.isfinite(agl_min) else 0.0, problems=tuple(problems))
