@@ -11,8 +11,10 @@ evaporation ρ, eq. 18–21 gain applied by eq. 20 on every ant's trail):
   by the ant's quality, the best-so-far ant deposits too (elitist), pheromone in
   [tau_min, tau_max].
 
-Termination: iteration budget, time budget, ``stall_iterations`` without improvement, or the
-best path reaching the cost-to-go lower bound ("the shortest path is obtained").
+Termination: iteration budget, ``stall_iterations`` without improvement, the best path reaching
+the cost-to-go lower bound ("the shortest path is obtained"), or the injected
+:class:`~gdgaco_mav.plan.termination.Termination` (cancelled, or its time budget on its own
+clock): the colony reads no clock itself to decide (``plan_time_s`` is only measured).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from gdgaco_mav.plan import _aco_kernels as ak
 from gdgaco_mav.plan import _graph_kernels as gk
 from gdgaco_mav.plan.problem import Problem
 from gdgaco_mav.plan.result import PlanResult, PlanStatus, empty_result, path_result
+from gdgaco_mav.plan.termination import Termination
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +50,10 @@ def _initial_pheromone(problem: Problem, params: PlannerParams, warm, tau_min: f
 
 
 def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_start: PlanResult | None,
-                time_budget_s: float, t_start: float) -> PlanResult:
+                time_budget_s: float | None = None, t_start: float,
+                termination: Termination | None = None) -> PlanResult:
+    if termination is None:  # legacy callers: a wall-clock budget, decided by the condition object
+        termination = Termination(budget_s=time_budget_s, clock=time.perf_counter) if time_budget_s else Termination()
     rng = np.random.default_rng(seed)
     h = problem.cost_to_go()
     lower_bound = float(h[problem.start])
@@ -142,8 +148,9 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
         if math.isfinite(best_cost) and stall >= params.stall_iterations:
             stop = "stall"
             break
-        if elapsed >= time_budget_s:
-            stop = "time"
+        why = termination.reason(it)
+        if why:
+            stop = why
             break
     ak.materialise(tau, last, it, decay, tau_min, tau, min(tau_max, 3.4e38))  # in place: tau is done
     pheromone = tau
