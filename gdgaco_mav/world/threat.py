@@ -5,11 +5,20 @@ functions of :mod:`gdgaco_mav.world.encounter` → a level with hysteresis → a
 
 A moving obstacle is
 
-* ``NONE`` beyond the sensing range or with ``C_Id >= cid_threshold``;
-* ``LOW`` when ``C_Id < cid_threshold`` (it could cover the distance within the threshold's
-  horizon, eq. 12) but the remaining route keeps clear of its safety radius: logged, not acted on;
-* ``HIGH`` when, in addition, the remaining route is predicted to pass within the safety radius
-  (obstacle radius + vehicle radius + vehicle clearance): this is what triggers a re-plan.
+* ``NONE`` beyond the sensing range, or neither imminent by eq. 12 nor in conflict soon;
+* ``LOW`` when ``C_Id < cid_threshold`` (the gap could close within the threshold's horizon,
+  eq. 12) but the remaining route keeps clear of its safety volume: logged, not acted on;
+* ``HIGH`` when the remaining route is predicted to pass within the safety volume (obstacle
+  radius + vehicle radius + vehicle clearance; vertically the half-height for a cylinder) AND
+  either ``C_Id < cid_threshold`` or the closest approach to the route is at most
+  ``warn_time_s`` ahead (time to CPA, ArduPilot's AVD_W_TIME / TCAS's tau): this triggers a re-plan.
+
+C_Id = d / (V_Ob · Δt) (eq. 12). With ``cid_mode = "closing"`` (default) V_Ob is the speed of the
+obstacle *relative to the vehicle* |v_o − v_v|, the fastest rate at which the gap can close, so
+C_Id (Δt = 1 s) is a lower bound on the seconds to contact; ``"paper"`` is the paper's literal
+reading, the obstacle's own speed (blind to the vehicle's: a 5 m/s intruder head-on to an 8 m/s
+copter is flagged at 150 m, 11 s before contact). Thresholds are per vehicle profile
+(``[avoidance]``, :meth:`~gdgaco_mav.config.ThreatParams.for_vehicle`).
 
 ``level`` rises at once and falls only after ``hold_s`` without the higher trigger;
 ``act`` is the *current* HIGH condition (a threat whose route is already clear is not acted on,
@@ -60,6 +69,7 @@ class Assessment:
     miss_m: float  #: closest predicted centre distance to the route (horizontal for columns)
     route_conflict: bool
     raw_level: ThreatLevel
+    time_to_conflict_s: float = math.inf  #: to the closest approach with the route when it conflicts
     level: ThreatLevel = ThreatLevel.NONE  #: with hysteresis (ThreatMonitor)
     act: bool = False
 
@@ -87,10 +97,10 @@ def assess(ob: MovingObstacle, now_s: float, vehicle_xyz: np.ndarray, vehicle_v:
                           approach=None, vehicle_approach=None, safety_radius_m=safety, miss_m=math.inf,
                           route_conflict=False, raw_level=ThreatLevel.NONE)
     v_o = np.array([ob.vx_m_s, ob.vy_m_s, ob.vz_m_s])
-    horizontal_speed = math.hypot(ob.vx_m_s, ob.vy_m_s)
-    cid = collision_distance_index(distance, horizontal_speed if column else ob.speed_m_s, params.dt_s)
-    p_o = np.array([float(c) for c in ob.position_at(now_s)])
     k = 2 if column else 3
+    cid = collision_distance_index(distance, obstacle_speed_for_cid(v_o, v_v, column=column, mode=params.cid_mode),
+                                   params.dt_s)
+    p_o = np.array([float(c) for c in ob.position_at(now_s)])
     cone = bool(in_collision_cone(p_v[:k], v_v[:k], p_o[:k], v_o[:k], safety))
     appr = route_approach(route_xyz_m, route_t_s, p_o, v_o, now_s, horizontal_only=column)
     vappr = closest_approach(p_v, v_v, p_o, v_o, t0_s=now_s, horizontal_only=column)
@@ -103,13 +113,39 @@ def assess(ob: MovingObstacle, now_s: float, vehicle_xyz: np.ndarray, vehicle_v:
     else:
         miss = appr.distance_m
         conflict = miss < safety
-    if cid < params.cid_threshold:
-        raw = ThreatLevel.HIGH if conflict else ThreatLevel.LOW
+    to_conflict = max(appr.t_s - now_s, 0.0) if conflict else math.inf
+    soon = cid < params.cid_limit
+    if conflict and (soon or to_conflict <= params.warn_limit_s):
+        raw = ThreatLevel.HIGH
+    elif soon:
+        raw = ThreatLevel.LOW
     else:
         raw = ThreatLevel.NONE
     return Assessment(obstacle_id=ob.id, t_s=now_s, distance_m=distance, cid=cid, in_cone=cone, approach=appr,
-                      vehicle_approach=vappr,
-                      safety_radius_m=safety, miss_m=miss, route_conflict=bool(conflict), raw_level=raw)
+                      vehicle_approach=vappr, safety_radius_m=safety, miss_m=miss, route_conflict=bool(conflict),
+                      raw_level=raw, time_to_conflict_s=to_conflict)
+
+
+def obstacle_speed_for_cid(v_o: np.ndarray, v_v: np.ndarray, *, column: bool, mode: str = "closing") -> float:
+    """V_Ob of eq. 12: the closing speed |v_o − v_v| (``"closing"``) or the obstacle's own speed
+    (``"paper"``); horizontal only against a column."""
+    k = 2 if column else 3
+    v = np.asarray(v_o, dtype=float)[:k] - (np.asarray(v_v, dtype=float)[:k] if mode == "closing" else 0.0)
+    return float(np.linalg.norm(v))
+
+
+def protected(obstacles, params: ThreatParams) -> list[MovingObstacle]:
+    """Traffic tracks (which carry no size) as their protected volumes: an airborne track a
+    vertical cylinder of ``traffic_radius_m`` × 2 ``traffic_half_height_m`` (ArduPilot's
+    AVD_F_DIST_XY / AVD_F_DIST_Z), a track without altitude a column of ``surface_traffic_radius_m``."""
+    out = []
+    for o in obstacles:
+        if _is_column(o):
+            out.append(dataclasses.replace(o, radius_m=params.surface_traffic_radius_m))
+        else:
+            out.append(dataclasses.replace(o, radius_m=params.traffic_radius_m,
+                                           height_m=2.0 * params.traffic_half_height_m))
+    return out
 
 
 def assess_all(obstacles, now_s: float, vehicle_xyz: np.ndarray, vehicle_v: np.ndarray,
