@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from gdgaco_mav.companion.daemon import Daemon, DaemonState
 from gdgaco_mav.errors import LinkError
-from gdgaco_mav.link.mavlink import mavlink
+from gdgaco_mav.link.vehicle import VehicleControl, resume_seq
 from gdgaco_mav.world.traffic import TrafficTable
 
 log = logging.getLogger(__name__)
@@ -45,6 +45,7 @@ class Runner:
         self.wall = wall_clock
         self.tick_s = tick_s
         self.uploads = 0  #: verified uploads
+        self.vehicle = VehicleControl(link, on_message=self._ingest)
 
     def pump(self, duration_s: float) -> None:
         """Receive for ``duration_s`` (wall): telemetry and traffic kept current."""
@@ -81,7 +82,8 @@ class Runner:
             ok, detail = True, ""
             try:
                 self.client.upload(a.mission, verify=True)
-                self.client.set_current(a.first_seq)
+                # the DO items before the first new waypoint (DO_CHANGE_SPEED) run too: planned speed
+                self.client.set_current(resume_seq(a.mission.items, a.first_seq))
             except LinkError as exc:  # MissionTransferError included
                 ok, detail = False, str(exc)
             self._ingest()
@@ -109,27 +111,15 @@ class Runner:
 
     # --- operator actions (tests/SITL: --arm-and-start) -------------------------------------
     def command(self, cmd: int, *params: float, timeout_s: float = 3.0) -> int:
-        """COMMAND_LONG and its COMMAND_ACK result (LinkError when none within ``timeout_s``)."""
-        p = list(params) + [0.0] * (7 - len(params))
-        self.link.send(mavlink.MAVLink_command_long_message(self.link.target_system, self.link.target_component,
-                                                            cmd, 0, *p))
-        end = self.wall() + timeout_s
-        while self.wall() < end:
-            msg = self.link.recv(min(0.1, max(0.0, end - self.wall())))
-            self._ingest()
-            if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == cmd:
-                return int(msg.result)
-        raise LinkError(f"no COMMAND_ACK for command {cmd} within {timeout_s:g} s")
+        """COMMAND_LONG and its COMMAND_ACK result (:meth:`VehicleControl.command`)."""
+        return self.vehicle.command(cmd, *params, timeout_s=timeout_s)
 
     def arm_and_start(self, *, is_air: bool, is_ardupilot: bool = True) -> None:
-        """GUIDED (copter) → arm → AUTO, as an operator would; LinkError when refused."""
-        modes = ({"GUIDED": 4, "AUTO": 3} if is_air else {"GUIDED": 15, "AUTO": 10}) if is_ardupilot else None
-        if modes is None:
-            raise LinkError("--arm-and-start: only ArduPilot modes are known")
-        steps = [("GUIDED", (176, 1, modes["GUIDED"]))] if is_air else []
-        steps += [("arm", (400, 1)), ("AUTO", (176, 1, modes["AUTO"]))]
-        for name, (cmd, *params) in steps:
-            result = self.command(cmd, *params)
-            if result != 0:
-                raise LinkError(f"--arm-and-start: {name} refused (MAV_RESULT {result})")
-            log.info("%s accepted", name)
+        """Arm and start the uploaded mission in AUTO as an operator would
+        (:meth:`VehicleControl.start_mission`: the sequence real ArduPilot needs); LinkError when refused."""
+        if not is_ardupilot:
+            raise LinkError("--arm-and-start: only ArduPilot's start sequence is known")
+        assert self.daemon is not None and self.daemon.active is not None
+        active = self.daemon.active
+        self.vehicle.start_mission(self.client, active.mission, is_air=is_air,
+                                   first_seq=resume_seq(active.mission.items, active.first_seq))
