@@ -134,10 +134,11 @@ class MissionClient:
 
     def write_partial(self, items: Sequence[MissionItem], *, verify: bool = False,
                       mission_type: int = MAV_MISSION_TYPE_MISSION) -> TransferOutcome:
-        """Replace items ``items[0].seq .. items[-1].seq`` in place (MISSION_WRITE_PARTIAL_LIST)."""
+        """Replace items ``items[0].seq .. items[-1].seq`` in place (MISSION_WRITE_PARTIAL_LIST);
+        with ``verify`` (or when the final ACK was lost, as :meth:`upload`) read back and compare."""
         outcome = self._checked(self.machine.start_partial_write(self.link.clock(), items,
                                                                  mission_type=mission_type), None)
-        if verify:
+        if verify or outcome.ack_lost:
             got = self.download(mission_type=mission_type)
             first = items[0].seq
             window = got[first:first + len(items)]

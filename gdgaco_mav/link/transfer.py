@@ -24,8 +24,12 @@ Timing (MAVLink mission protocol defaults, configurable): ``timeout_s`` (1.5 s) 
 answer to a command (COUNT, REQUEST_LIST, CLEAR_ALL, SET_CURRENT), ``item_timeout_s`` (0.25 s)
 between items. On a timeout the last message is sent again; ``retries`` consecutive timeouts
 at the same sequence number end the transfer with ``TIMEOUT``; the count resets whenever the
-sequence advances. Re-requests from the autopilot are answered without counting (it bounds
-them itself: ArduPilot cancels after 8 s with OPERATION_CANCELLED).
+sequence advances. Only progress restarts that timer: a re-request from the autopilot is
+answered, but the timer runs on, so a peer that asks for the same item forever times out like
+a silent one. On top of that every operation has a total deadline, :attr:`give_up_s`, fixed
+when it starts (uploads) or when the count arrives (downloads) and never moved by the peer:
+the patience for the command plus the patience for each item, ``(retries + 1) ×
+(timeout_s + n × item_timeout_s)``. Past it the operation ends with ``TIMEOUT``.
 
 Robustness rules (see ``docs/link.md``):
 
@@ -40,7 +44,10 @@ Robustness rules (see ``docs/link.md``):
 * When our final item is re-sent because the ack was lost and ArduPilot answers MISSION_ACK
   (ERROR) ("no upload in progress"), the upload had completed: the result is ACCEPTED with
   ``outcome.ack_lost = True``, and callers should verify by read-back.
-* Items are validated before anything is sent (:func:`validate_items`).
+* Items are validated before anything is sent (:func:`validate_items`), and every item a
+  download receives is validated the same way: a vehicle that sends an item our own upload
+  would refuse (latitude 200°, frame 200, a NaN latitude) ends the download with
+  ``MAV_MISSION_INVALID`` naming the item, so bad data never reaches a mission file.
 """
 
 from __future__ import annotations
@@ -114,17 +121,19 @@ class Progress:
 
 
 def validate_items(items: Sequence[MissionItem], *, mission_type: int = MAV_MISSION_TYPE_MISSION,
-                   first_seq: int = 0) -> None:
+                   first_seq: int = 0, source: str = "") -> None:
     """Check items before any of them is sent; raise :class:`MissionValidationError` naming one.
 
     Sequence numbers contiguous from ``first_seq``, one mission type, a known frame and command,
     latitude/longitude in range for global frames, finite altitude, no infinite params (NaN is
-    allowed: many commands use it for "unchanged"), byte-sized flags.
+    allowed: many commands use it for "unchanged"), byte-sized flags. ``source`` (a file name)
+    starts every message, so a user knows which file holds the item.
     """
+    prefix = f"{source}: " if source else ""
     if len(items) > MAX_ITEMS:
-        raise MissionValidationError(f"mission: {len(items)} items, at most {MAX_ITEMS} fit in MISSION_COUNT")
+        raise MissionValidationError(f"{prefix}mission: {len(items)} items, at most {MAX_ITEMS} fit in MISSION_COUNT")
     for i, it in enumerate(items):
-        where = f"mission item {first_seq + i}"
+        where = f"{prefix}mission item {first_seq + i}"
         if it.seq != first_seq + i:
             raise MissionValidationError(f"{where}: seq is {it.seq}, expected {first_seq + i}")
         if it.mission_type != mission_type:
@@ -161,6 +170,8 @@ def item_from_msg(msg: Any) -> MissionItem:
     """MISSION_ITEM_INT (or the float MISSION_ITEM, converted to degE7 in global frames) → item."""
     x, y = msg.x, msg.y
     if msg.get_type() == "MISSION_ITEM":
+        if not (math.isfinite(x) and math.isfinite(y) and abs(x) < 2**31 and abs(y) < 2**31):
+            raise MissionValidationError(f"mission item {msg.seq}: x/y {x}, {y} are not finite int32-sized numbers")
         if msg.frame in GLOBAL_FRAMES:
             x, y = int(round(x * 1e7)), int(round(y * 1e7))
         else:
@@ -230,7 +241,8 @@ class MissionTransferClient:
         self._ignored_error: MissionResult | None = None  # an ERROR ack taken for stale
         self._last_sent: Any = None
         self._current_target = -1
-        self.deadline_s = math.inf
+        self.deadline_s = math.inf  #: when :meth:`on_tick` must next run (timer, never past give_up_s)
+        self.give_up_s = math.inf  #: the operation's total deadline (see the module docstring)
 
     @property
     def busy(self) -> bool:
@@ -275,6 +287,12 @@ class MissionTransferClient:
         self.mission_type = mission_type
         self._started_s = now_s
         self._progress_s = now_s
+        self.give_up_s = now_s + self._patience(0)
+
+    def _patience(self, n_items: int) -> float:
+        """The total time an operation of ``n_items`` items may take: what the fixed timeouts and
+        retries allow for the command and for each item, once (a peer cannot earn more)."""
+        return (self.retries + 1) * (self.timeout_s + n_items * self.item_timeout_s)
 
     def start_upload(self, now_s: float, items: Sequence[MissionItem], *,
                      mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[Any]:
@@ -288,6 +306,7 @@ class MissionTransferClient:
         self._items = items
         self._first, self._last = 0, len(items) - 1
         self._count = len(items)
+        self.give_up_s = now_s + self._patience(len(items))
         self.step = Step.WAIT_FIRST_REQUEST
         msg = mavlink.MAVLink_mission_count_message(self.target_system, self.target_component,
                                                     len(items), mission_type)
@@ -303,6 +322,7 @@ class MissionTransferClient:
         self._begin(Operation.PARTIAL_WRITE, now_s, mission_type)
         self._items = items
         self._first, self._last = items[0].seq, items[-1].seq
+        self.give_up_s = now_s + self._patience(len(items))
         self._highest = self._first - 1
         self._requested = self._first - 1
         self.step = Step.WAIT_FIRST_REQUEST
@@ -345,16 +365,19 @@ class MissionTransferClient:
         """Call when time passes without a message (at least at ``deadline_s``)."""
         if not self.busy or now_s < self.deadline_s:
             return []
+        uploading = self.operation in (Operation.UPLOAD, Operation.PARTIAL_WRITE)
         self._tries += 1
         item_step = self.step in (Step.SEND_ITEMS, Step.REQUEST_ITEMS)
         # give up after `retries` timeouts, but never before the patience of the fixed timeouts
         patience_s = (self.retries + 1) * (self.item_timeout_s if item_step else self.timeout_s)
-        if self._tries > self.retries and now_s - self._progress_s >= patience_s - 1e-9:
-            uploading = self.operation in (Operation.UPLOAD, Operation.PARTIAL_WRITE)
+        stalled = self._tries > self.retries and now_s - self._progress_s >= patience_s - 1e-9
+        if stalled or now_s >= self.give_up_s:
+            why = (f"no answer after {self.retries} retries" if stalled else
+                   f"not done within the transfer's deadline of {self.give_up_s - self._started_s:.1f} s")
             if self._ignored_error is not None:  # it was not stale after all
-                self._finish(self._ignored_error, f"and no answer after {self.retries} retries ({self.step.value})")
+                self._finish(self._ignored_error, f"and {why} ({self.step.value})")
             else:
-                self._finish(MissionResult.TIMEOUT, f"no answer after {self.retries} retries ({self.step.value})")
+                self._finish(MissionResult.TIMEOUT, f"{why} ({self.step.value})")
             # tell the vehicle to stop waiting for items (ArduPilot would time out after 8 s and
             # send OPERATION_CANCELLED into whatever transfer comes next)
             return [self._ack(MissionResult.OPERATION_CANCELLED)] if uploading else []
@@ -370,7 +393,7 @@ class MissionTransferClient:
                    for q in range(max(self._requested, self._first), self._highest + 1)]
             self._last_item_seq = self._highest
             self._last_sent = out[-1]
-            self.deadline_s = now_s + self._item_wait()
+            self._arm(now_s, self._item_wait())
             return out
         wait = self._item_wait() if item_step else self._command_wait()
         return self._send(now_s, self._last_sent, wait)
@@ -404,8 +427,12 @@ class MissionTransferClient:
     # --- helpers ------------------------------------------------------------------------
     def _send(self, now_s: float, msg: Any, wait_s: float) -> list[Any]:
         self._last_sent = msg
-        self.deadline_s = now_s + wait_s
+        self._arm(now_s, wait_s)
         return [msg]
+
+    def _arm(self, now_s: float, wait_s: float) -> None:
+        """Run the timer for ``wait_s``, but never past the operation's total deadline."""
+        self.deadline_s = min(now_s + wait_s, self.give_up_s)
 
     def _item_wait(self) -> float:
         """Item timeout: fixed, or (adaptive) srtt + 4·rttvar clamped to [min, item_timeout_s]."""
@@ -476,7 +503,11 @@ class MissionTransferClient:
                 self._copies = 1
                 self._sent_at = now_s
         else:
-            self._resends += 1  # a re-request: answer it, the vehicle bounds its own retries
+            # a re-request: answer it, but it is no progress, so the timer is not restarted (a
+            # peer asking for item 0 forever ends in TIMEOUT like a silent one)
+            self._resends += 1
+            self._last_item_seq = seq
+            return [item_to_msg(self._items[seq - self._first], self.target_system, self.target_component)]
         return self._send_item(now_s, seq)
 
     #: how far ahead of the vehicle's last request items may be sent unrequested
@@ -531,6 +562,7 @@ class MissionTransferClient:
     def _on_count(self, now_s: float, msg: Any) -> list[Any]:
         self._count = int(msg.count)
         self._advanced(now_s)
+        self.give_up_s = self._started_s + self._patience(self._count)
         if self._count == 0:
             ack = self._ack(MissionResult.ACCEPTED)
             self._finish(MissionResult.ACCEPTED)
@@ -550,7 +582,14 @@ class MissionTransferClient:
         if seq != len(self._received):
             log.debug("ignoring item %d, expected %d", seq, len(self._received))
             return []
-        self._received.append(item_from_msg(msg))
+        try:  # never keep an item our own upload would refuse
+            item = item_from_msg(msg)
+            validate_items([item], mission_type=self.mission_type, first_seq=seq)
+        except (MissionValidationError, ValueError, TypeError) as exc:
+            ack = self._ack(MissionResult.INVALID)
+            self._finish(MissionResult.INVALID, f"the vehicle sent {exc}")
+            return [ack]
+        self._received.append(item)
         self._rtt_sample(now_s)
         self._advanced(now_s)
         if len(self._received) == self._count:

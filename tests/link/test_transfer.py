@@ -91,9 +91,11 @@ def test_upload__times_out_after_retries_with_timeout_result(client):
 
 def test_upload__resends_last_item_after_item_timeout(client, wire):
     upload_through(client, wire, waypoints(3), upto=2)  # items 0, 1 sent
-    out = client.on_tick(client.deadline_s)
+    fired_s = client.deadline_s
+    assert fired_s == pytest.approx(0.02 + 0.25)  # item 1 went out at 0.02
+    out = client.on_tick(fired_s)
     assert types(out) == ["MISSION_ITEM_INT"] and out[0].seq == 1
-    assert client.deadline_s - 0.02 == pytest.approx(0.25, abs=0.01) or client.deadline_s > 0.25
+    assert client.deadline_s == pytest.approx(fired_s + 0.25)  # the next timeout, one item wait later
 
 
 def test_upload__retries_reset_when_sequence_advances(client, wire):
@@ -110,12 +112,38 @@ def test_upload__retries_reset_when_sequence_advances(client, wire):
     assert client.result is MissionResult.TIMEOUT
 
 
-def test_upload__re_requests_from_the_vehicle_are_answered_without_counting(client, wire):
+def test_upload__re_requests_are_answered_but_do_not_restart_the_timer(client, wire):
     client.start_upload(0.0, waypoints(3))
-    for k in range(12):  # ArduPilot re-asks every second, up to 8 s
-        out = client.on_message(0.2 * k, request(wire, 0))
-        assert types(out) == ["MISSION_ITEM_INT"]
-    assert client.busy
+    client.on_message(0.0, request(wire, 0))
+    timer_s = client.deadline_s
+    out = client.on_message(0.1, request(wire, 0))  # the vehicle asks again (its copy was lost)
+    assert types(out) == ["MISSION_ITEM_INT"] and out[0].seq == 0
+    assert client.deadline_s == timer_s  # answered, but no progress: the timer runs on
+
+
+def test_upload__a_peer_re_requesting_forever_times_out_like_a_silent_one(client, wire):
+    client.start_upload(0.0, waypoints(3))
+    now, answered = 0.0, 0
+    while client.busy and answered < 100_000:
+        answered += len(client.on_message(now, request(wire, 0)))
+        now += 0.001
+    assert client.result is MissionResult.TIMEOUT
+    # the patience for one item: (retries + 1) item timeouts after the last progress (t = 0)
+    assert now == pytest.approx((client.retries + 1) * client.item_timeout_s, abs=0.01)
+
+
+def test_upload__total_deadline_is_fixed_at_start_and_ends_the_transfer(client, wire):
+    client.start_upload(0.0, waypoints(3))
+    give_up_s = client.give_up_s
+    assert give_up_s == pytest.approx((client.retries + 1) * (client.timeout_s + 3 * client.item_timeout_s))
+    client.on_message(1.0, request(wire, 0))
+    client.on_message(2.0, request(wire, 1))
+    assert client.give_up_s == give_up_s and client.deadline_s <= give_up_s
+    client.give_up_s = 2.1  # as if the peer had used the whole budget with slow progress
+    client.deadline_s = min(client.deadline_s, 2.1)
+    out = client.on_tick(2.1)
+    assert client.result is MissionResult.TIMEOUT and "deadline" in client.outcome.detail
+    assert types(out) == ["MISSION_ACK"] and out[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
 
 
 def test_upload__invalid_sequence_ack_mid_upload_is_not_fatal(client, wire):
