@@ -22,11 +22,12 @@
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from gdgaco_mav.errors import LinkError
+from gdgaco_mav.errors import LinkError, UsageError
 from gdgaco_mav.link.mavlink import mavlink, mavutil
 from gdgaco_mav.link.signing import SigningSession, setup_signing
 from gdgaco_mav.link.telemetry import DEFAULT_STREAMS, Telemetry, message_interval_command
@@ -77,13 +78,13 @@ class MavlinkLink:
                          target_system=params.target_system, target_component=params.target_component,
                          heartbeat_hz=params.heartbeat_hz)
         ident.update({k: v for k, v in overrides.items() if k in ident})
-        device, baud = _split_serial(url, baud)
+        device, baud = parse_url(url, baud)
         try:
             conn = mavutil.mavlink_connection(device, baud=baud, source_system=ident["system_id"],
                                               source_component=ident["component_id"], autoreconnect=False,
                                               udp_timeout=0, retries=0)
-        except (OSError, ValueError) as exc:
-            raise LinkError(f"--connect {url}: cannot open: {exc}") from None
+        except (OSError, ValueError, OverflowError) as exc:  # serial.SerialException is an OSError
+            raise LinkError(f"--connect {url}: cannot open: {getattr(exc, 'strerror', None) or exc}") from None
         conn.WIRE_PROTOCOL_VERSION = "2.0"
         link = cls(conn, clock=clock, url=url, **ident)
         if params is not None and getattr(params, "signing_key_file", ""):
@@ -188,6 +189,40 @@ class MavlinkLink:
         but heartbeats until asked). The COMMAND_ACKs are not waited for."""
         for msg_id, hz in (streams or DEFAULT_STREAMS).items():
             self.send(message_interval_command(self.target_system, self.target_component, msg_id, hz))
+
+
+#: pymavlink URL schemes a link may use, and whether the host part may be empty (listening)
+_SCHEMES = {"tcp": False, "tcpin": True, "udp": True, "udpin": True, "udpout": False, "udpbcast": False}
+_URL_HELP = "expected tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT or a serial device"
+
+
+def parse_url(url: str, baud: int = 57600) -> tuple[str, int]:
+    """Check a ``--connect`` URL before pymavlink sees it; returns (device or URL, baud).
+
+    A malformed URL (empty, unknown scheme, port outside 1..65535) raises
+    :class:`~gdgaco_mav.errors.UsageError`; a serial device that does not exist raises
+    :class:`LinkError`. Both name the URL as typed.
+    """
+    if not url.strip():
+        raise UsageError(f"--connect {url!r}: empty; {_URL_HELP}")
+    device, baud = _split_serial(url, baud)
+    if not 0 < baud <= 10_000_000:
+        raise UsageError(f"--connect {url}: baud rate {baud} out of range")
+    scheme, sep, rest = device.partition(":")
+    if device.startswith("/") or device.upper().startswith("COM") or not sep:
+        if not (device.startswith("/") or device.upper().startswith("COM")):
+            raise UsageError(f"--connect {url}: {_URL_HELP}")
+        if device.startswith("/") and not os.path.exists(device):
+            raise LinkError(f"--connect {url}: no such serial device")
+        return device, baud
+    if scheme.lower() not in _SCHEMES:
+        raise UsageError(f"--connect {url}: unknown scheme {scheme!r}; {_URL_HELP}")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) <= 65535:
+        raise UsageError(f"--connect {url}: port must be a number in 1..65535; {_URL_HELP}")
+    if not host and not _SCHEMES[scheme.lower()]:
+        raise UsageError(f"--connect {url}: no host; {_URL_HELP}")
+    return device, baud
 
 
 def _split_serial(url: str, baud: int) -> tuple[str, int]:
