@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
 
     # bad input fails before any connection is made
     mission = read_mission(args.mission_file, autopilot=args.autopilot or "ardupilot")
-    validate_items(mission.items)
+    validate_items(mission.items, source=args.mission_file)
     link, cfg = open_link(args)
     with link:
         vehicle = "px4" if link.telemetry.state.is_px4 else "ardupilot"

@@ -36,6 +36,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -215,22 +216,67 @@ def _field(obj: dict, key: str, kinds: tuple[type, ...], where: str, *, nullable
     return value
 
 
-def _num(value: object, where: str) -> float:
+#: params and altitudes travel as float32 in MISSION_ITEM_INT; from this magnitude on a double
+#: rounds to an infinite float32 (the largest float32 plus half its last step)
+_F32_OVERFLOW = 2.0**128 * (1.0 - 2.0**-25)
+#: x/y of a non-global frame travel as int32
+_INT32 = 2**31
+
+
+def _checked_number(v: float, where: str, *, nan_ok: bool) -> float:
+    """The one check of every number read from a mission file (both formats).
+
+    NaN only where the format uses it for "unset" (params: ``null``/``NaN``); never infinite;
+    never beyond float32 (it would become infinite on the wire).
+    """
+    if math.isnan(v):
+        if nan_ok:
+            return v
+        raise MissionFileError(f"{where}: expected a number, got NaN/null")
+    if not abs(v) < _F32_OVERFLOW:
+        raise MissionFileError(f"{where}: {v:g} is not a finite float32 number")
+    return v
+
+
+def _num(value: object, where: str, *, nan_ok: bool = True) -> float:
+    """A JSON number (``null`` = NaN where allowed), checked by :func:`_checked_number`."""
     if value is None:
-        return float("nan")
+        return _checked_number(math.nan, where, nan_ok=nan_ok)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise MissionFileError(f"{where}: expected a number or null, got {json.dumps(value)[:40]}")
-    return float(value)
+        raise MissionFileError(f"{where}: expected a number{' or null' if nan_ok else ''}, "
+                               f"got {json.dumps(value)[:40]}")
+    try:
+        v = float(value)
+    except OverflowError:  # a JSON integer such as 10**400
+        raise MissionFileError(f"{where}: {str(value)[:20]}...: number too large") from None
+    return _checked_number(v, where, nan_ok=nan_ok)
 
 
 def _xy_from_deg(lat: float, lon: float, frame: int, where: str) -> tuple[int, int]:
+    """Latitude/longitude (global frames) or local x/y of an item, as the wire's integers.
+
+    Never NaN: an unset position would be sent as 0, 0, which ArduPilot takes for "here".
+    """
     if math.isnan(lat) or math.isnan(lon):
-        return 0, 0
+        raise MissionFileError(f"{where}: latitude/longitude must be numbers, got {lat}, {lon}")
     if frame in GLOBAL_FRAMES:
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             raise MissionFileError(f"{where}: latitude/longitude out of range: {lat}, {lon}")
         return deg_to_e7(lat), deg_to_e7(lon)
+    if not (abs(lat) < _INT32 and abs(lon) < _INT32):
+        raise MissionFileError(f"{where}: local x/y {lat:g}, {lon:g} do not fit in int32")
     return int(round(lat)), int(round(lon))
+
+
+def _speed(mission: dict, key: str, where: str) -> float:
+    """``cruiseSpeed``/``hoverSpeed``: a finite number >= 0 (missing or null: 0, unknown)."""
+    value = mission.get(key)
+    if value is None:
+        return 0.0
+    v = _num(value, f"{where}: field {key!r}", nan_ok=False)
+    if v < 0:
+        raise MissionFileError(f"{where}: field {key!r}: must be >= 0, got {v:g}")
+    return v
 
 
 def _autopilot_from_id(value: int, where: str) -> str:
@@ -246,6 +292,8 @@ def _read_plan(path: Path, text: str) -> Mission:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MissionFileError(f"{path}: line {exc.lineno}: invalid JSON: {exc.msg}") from None
+    except RecursionError:  # the C decoder refuses nesting deeper than the interpreter's limit
+        raise MissionFileError(f"{path}: invalid JSON: nested too deeply") from None
     if not isinstance(doc, dict):
         raise MissionFileError(f"{path}: expected a JSON object at the top level")
     if doc.get("fileType") != "Plan":
@@ -258,15 +306,17 @@ def _read_plan(path: Path, text: str) -> Mission:
         raise MissionFileError(f"{where}: field 'version': expected 2, got {json.dumps(mission.get('version'))}")
     autopilot = _autopilot_from_id(_field(mission, "firmwareType", (int,), where), where)
     vehicle_type = _field(mission, "vehicleType", (int,), where)
-    cruise = float(mission.get("cruiseSpeed", 0.0) or 0.0)
-    hover = float(mission.get("hoverSpeed", 0.0) or 0.0)
+    if not 0 <= vehicle_type <= 255:
+        raise MissionFileError(f"{where}: field 'vehicleType': expected a MAV_TYPE (0..255), got {vehicle_type}")
+    cruise = _speed(mission, "cruiseSpeed", where)
+    hover = _speed(mission, "hoverSpeed", where)
     home = _field(mission, "plannedHomePosition", (list,), where)
     if len(home) != 3:
         raise MissionFileError(f"{where}: field 'plannedHomePosition': expected [lat, lon, alt], got {len(home)} values")
-    home_lat, home_lon, home_alt = (_num(v, f"{where}: plannedHomePosition") for v in home)
+    home_lat, home_lon, home_alt = (_num(v, f"{where}: plannedHomePosition[{k}]", nan_ok=False)
+                                    for k, v in enumerate(home))
     home_alt = _f32(home_alt)
-    if not all(math.isfinite(v) for v in (home_lat, home_lon, home_alt)):
-        raise MissionFileError(f"{where}: field 'plannedHomePosition': values must be finite numbers")
+    _xy_from_deg(home_lat, home_lon, MAV_FRAME_GLOBAL, f"{where}: plannedHomePosition")
     raw_items = _field(mission, "items", (list,), where)
 
     items: list[MissionItem] = []
@@ -284,7 +334,8 @@ def _read_plan(path: Path, text: str) -> Mission:
         params = _field(raw, "params", (list,), iw)
         if len(params) != 7:
             raise MissionFileError(f"{iw}: field 'params': expected 7 values, got {len(params)}")
-        p = [_num(v, f"{iw}: params[{k}]") for k, v in enumerate(params)]
+        # lat, lon and altitude (params 5-7) must be numbers; params 1-4 may be null (NaN, unset)
+        p = [_num(v, f"{iw}: params[{k}]", nan_ok=k < 4) for k, v in enumerate(params)]
         p = [_f32(v) if k not in (4, 5) else v for k, v in enumerate(p)]  # lat/lon stay doubles
         auto = _field(raw, "autoContinue", (bool,), iw)
         x, y = _xy_from_deg(p[4], p[5], frame, iw)
@@ -304,18 +355,22 @@ def _with(item: MissionItem, **changes) -> MissionItem:
     return MissionItem(**fields)
 
 
-def _wpl_float(text: str, where: str, name: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise MissionFileError(f"{where}: {name}: expected a number, got {text!r}") from None
+#: a decimal number as WPL writers print it; NaN for unset params. Python's float() alone also
+#: takes "5_0.15" (= 50.15), "infinity" and non-ASCII digits, which no mission file means.
+_WPL_FLOAT = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?nan", re.IGNORECASE | re.ASCII)
+_WPL_INT = re.compile(r"[+-]?\d{1,10}", re.ASCII)
+
+
+def _wpl_float(text: str, where: str, name: str, *, nan_ok: bool = False) -> float:
+    if not _WPL_FLOAT.fullmatch(text):
+        raise MissionFileError(f"{where}: {name}: expected a number, got {text[:40]!r}")
+    return _checked_number(float(text), f"{where}: {name}", nan_ok=nan_ok)
 
 
 def _wpl_int(text: str, where: str, name: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise MissionFileError(f"{where}: {name}: expected an integer, got {text!r}") from None
+    if not _WPL_INT.fullmatch(text):
+        raise MissionFileError(f"{where}: {name}: expected an integer, got {text[:40]!r}")
+    return int(text)
 
 
 _WPL_COLUMNS = ("INDEX", "CURRENT", "FRAME", "COMMAND", "P1", "P2", "P3", "P4", "LAT", "LON", "ALT", "AUTOCONTINUE")
@@ -348,7 +403,7 @@ def _read_wpl(path: Path, text: str, *, autopilot: str, vehicle_type: int | None
         current = _wpl_int(cols[1], where, "CURRENT")
         frame = _wpl_int(cols[2], where, "FRAME")
         command = _wpl_int(cols[3], where, "COMMAND")
-        p = [_f32(_wpl_float(cols[4 + k], where, f"P{k + 1}")) for k in range(4)]
+        p = [_f32(_wpl_float(cols[4 + k], where, f"P{k + 1}", nan_ok=True)) for k in range(4)]
         lat = _wpl_float(cols[8], where, "LAT")
         lon = _wpl_float(cols[9], where, "LON")
         alt = _f32(_wpl_float(cols[10], where, "ALT"))
