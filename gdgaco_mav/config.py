@@ -6,6 +6,11 @@ Two kinds of file live in ``config/``:
   given with ``--config`` overrides it key by key (sections are merged, keys replaced).
 * ``config/vehicles/<name>.toml``: a vehicle profile (:class:`VehicleProfile`).
 
+The repository's ``config/`` folder is the one source of these files: the build maps it into the
+package as ``gdgaco_mav.defaults`` (``setup.py``), so a wheel ships it and an editable install
+reads the folder itself; both are read through :mod:`importlib.resources`
+(:func:`shipped_dir`). ``GDGACO_CONFIG_DIR`` points the loader at another folder instead.
+
 Every value object validates itself in ``__post_init__``; the loader checks that each key is
 known and of the declared type (an ``int`` is accepted where a ``float`` is declared), so an
 unknown key or a wrong type fails with ``FILE: [section] key: expected float, got str``.
@@ -16,6 +21,7 @@ This module sits below every layer (it imports nothing of the package but ``erro
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import math
 import os
 import tomllib
@@ -28,8 +34,22 @@ from typing import Any, Literal, get_args, get_origin
 from gdgaco_mav.errors import ConfigError
 from gdgaco_mav.fileio import read_text
 
-#: Where the shipped configuration lives (``GDGACO_CONFIG_DIR`` overrides it).
-CONFIG_DIR = Path(os.environ.get("GDGACO_CONFIG_DIR", Path(__file__).resolve().parents[1] / "config"))
+#: The package that holds the shipped configuration (the repository's ``config/``, see setup.py).
+DEFAULTS_PACKAGE = "gdgaco_mav.defaults"
+
+
+def shipped_dir() -> Path:
+    """The folder of the shipped configuration: ``GDGACO_CONFIG_DIR`` when set, else the
+    ``gdgaco_mav.defaults`` package data (a wheel's copy or, editable, the repository's ``config/``)."""
+    env = os.environ.get("GDGACO_CONFIG_DIR")
+    if env:
+        return Path(env)
+    try:
+        root = importlib.resources.files(DEFAULTS_PACKAGE)
+    except ModuleNotFoundError:
+        raise ConfigError(f"the shipped configuration ({DEFAULTS_PACKAGE}) is not installed: "
+                          "reinstall gdgaco-mav (pip install -e . maps config/ into the package)") from None
+    return Path(str(root))  # a regular package on disk: its folder
 
 _VALUE = dict(frozen=True, slots=True, kw_only=True)
 
@@ -214,6 +234,54 @@ class ThreatParams:
 
 
 @dataclass(**_VALUE)
+class TrafficSourceParams:
+    """One traffic source (``[[traffic.sources]]``): what its altitudes really are.
+
+    ``component = 0`` matches every component of ``system``; an exact ``(system, component)``
+    entry wins over it. ``altitude_reference`` overrides the datum the message states for the
+    report's first altitude ("reported" = trust the message); ``altitude_offset_m`` is added
+    after the conversion to AMSL. ArduPilot SITL's ADS-B simulator: ``altitude_reference = "home"``.
+    """
+
+    system: int
+    component: int = 0
+    altitude_reference: Literal["reported", "amsl", "qnh", "pressure", "wgs84_ellipsoid", "home"] = "reported"
+    altitude_offset_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.system <= 255 and 0 <= self.component <= 255, "system/component: must be in 0..255")
+        _check(self.altitude_reference in ("reported", "amsl", "qnh", "pressure", "wgs84_ellipsoid", "home"),
+               "altitude_reference: expected reported, amsl, qnh, pressure, wgs84_ellipsoid or home")
+        _check(abs(self.altitude_offset_m) <= 20_000, "altitude_offset_m: must be within +-20000 m")
+
+
+@dataclass(**_VALUE)
+class TrafficParams:
+    """``[traffic]``: own ship, altitude datums and plausibility of ADS-B / Remote ID reports."""
+
+    own_icao: int = 0  #: the vehicle's own ICAO address (TOML hex: 0xABC123); 0 = none
+    own_remote_id: str = ""  #: the vehicle's own Remote ID (UAS id)
+    own_icao_from_autopilot: bool = True  #: also read the autopilot's ADSB_ICAO_ID parameter
+    #: geoid undulation N of the operating area (EGM96/EGM2008, m): AMSL = ellipsoid height - N.
+    #: Unset: WGS84 ellipsoid heights (Remote ID altitude_geodetic) are refused, never taken as AMSL.
+    geoid_undulation_m: float | None = None
+    #: local QNH (hPa) to turn pressure altitudes (Remote ID altitude_barometric) into AMSL; unset: refused
+    qnh_hpa: float | None = None
+    min_altitude_m: float = -500.0  #: a report below this AMSL altitude is implausible (rejected)
+    max_altitude_m: float = 30_000.0  #: ... and above this
+    sources: tuple[TrafficSourceParams, ...] = ()
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.own_icao <= 0xFFFFFF, "own_icao: must be a 24-bit ICAO address (0 = none)")
+        _check(self.geoid_undulation_m is None or abs(self.geoid_undulation_m) <= 120,
+               "geoid_undulation_m: the geoid lies within -110..+90 m of the ellipsoid")
+        _check(self.qnh_hpa is None or 850 <= self.qnh_hpa <= 1100, "qnh_hpa: must be in 850..1100 hPa")
+        _check(self.min_altitude_m < self.max_altitude_m, "min_altitude_m: must be < max_altitude_m")
+        keys = [(s.system, s.component) for s in self.sources]
+        _check(len(keys) == len(set(keys)), "sources: one entry per (system, component)")
+
+
+@dataclass(**_VALUE)
 class LinkParams:
     """MAVLink identity and mission-protocol timing (MAVLink spec defaults)."""
 
@@ -244,6 +312,7 @@ class Config:
     planner: PlannerParams = field(default_factory=PlannerParams)
     threat: ThreatParams = field(default_factory=ThreatParams)
     link: LinkParams = field(default_factory=LinkParams)
+    traffic: TrafficParams = field(default_factory=TrafficParams)
     source: str = ""
 
 
@@ -260,6 +329,10 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if origin in (typing.Union, types.UnionType):
         options = [a for a in get_args(tp) if a is not type(None)]
         return _coerce(value, options[0], where)
+    if origin is tuple:  # tuple[str, ...] from a TOML array
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected an array, got {type(value).__name__}")
+        return tuple(_coerce(v, get_args(tp)[0], where) for v in value)  # tables: built by the caller
     if origin is Literal:
         if value not in get_args(tp):
             raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
@@ -304,7 +377,16 @@ def build(cls: type, table: dict[str, Any], where: str) -> Any:
         inner = [a for a in get_args(tp) if a is not type(None)] if get_origin(tp) in (typing.Union, types.UnionType) else [tp]
         if dataclasses.is_dataclass(inner[0]):
             _coerce(value, inner[0], f"{where} [{key}]")
-            kwargs[key] = build(inner[0], value, f"{where.split(':')[0]}: [{key}]")
+            kwargs[key] = build(inner[0], value, f"{_file(where)}: [{_section(where, key)}]")
+        elif get_origin(inner[0]) is tuple and dataclasses.is_dataclass(get_args(inner[0])[0]):
+            _coerce(value, inner[0], f"{where} {key}")
+            elem = get_args(inner[0])[0]
+            items = []
+            for i, item in enumerate(value):
+                at = f"{_file(where)}: [[{_section(where, key)}]] #{i + 1}"
+                _coerce(item, elem, at)
+                items.append(build(elem, item, at))
+            kwargs[key] = tuple(items)
         else:
             kwargs[key] = _coerce(value, tp, f"{where} {key}")
     missing = [n for n, f in fields.items() if n not in kwargs
@@ -315,6 +397,18 @@ def build(cls: type, table: dict[str, Any], where: str) -> Any:
         return cls(**kwargs)
     except ValueError as exc:
         raise ConfigError(f"{where} {exc}") from None
+
+
+def _file(where: str) -> str:
+    return where.split(": [")[0].rstrip(":")
+
+
+def _section(where: str, key: str) -> str:
+    """The dotted TOML table name of ``key`` under the table that ``where`` names."""
+    if ": [" not in where:
+        return key
+    parent = where.split(": [", 1)[1].strip("[]").split("]")[0].strip("[]")
+    return f"{parent}.{key}"
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -335,7 +429,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 def load_config(path: str | os.PathLike[str] | None = None) -> Config:
     """Load ``config/default.toml``, overridden key by key by ``path`` when given."""
-    default_path = CONFIG_DIR / "default.toml"
+    default_path = shipped_dir() / "default.toml"
     table = read_toml(default_path)
     source = str(default_path)
     where = f"{default_path}:"
@@ -351,7 +445,7 @@ def load_config(path: str | os.PathLike[str] | None = None) -> Config:
 
 def vehicle_names() -> list[str]:
     """Names of the shipped vehicle profiles (``config/vehicles/*.toml``)."""
-    return sorted(p.stem for p in (CONFIG_DIR / "vehicles").glob("*.toml"))
+    return sorted(p.stem for p in (shipped_dir() / "vehicles").glob("*.toml"))
 
 
 def load_vehicle(name_or_path: str | os.PathLike[str]) -> VehicleProfile:
@@ -360,8 +454,20 @@ def load_vehicle(name_or_path: str | os.PathLike[str]) -> VehicleProfile:
     if text.endswith(".toml") or os.sep in text:
         path = Path(text)
     else:
-        path = CONFIG_DIR / "vehicles" / f"{text}.toml"
+        path = shipped_dir() / "vehicles" / f"{text}.toml"
         if not path.is_file():
             raise ConfigError(f"--vehicle {text}: unknown vehicle (known: {', '.join(vehicle_names())})")
     prof = build(VehicleProfile, read_toml(path), f"{path}:")
     return dataclasses.replace(prof, source=str(path))
+
+def scenario_names() -> list[str]:
+    """Names of the shipped example scenarios (``config/scenarios/*.toml``)."""
+    return sorted(p.stem for p in (shipped_dir() / "scenarios").glob("*.toml"))
+
+
+def shipped_scenario(name: str) -> Path:
+    """The path of a shipped scenario by name (``taunus_copter_traffic``)."""
+    path = shipped_dir() / "scenarios" / f"{name}.toml"
+    if not path.is_file():
+        raise ConfigError(f"scenario {name}: unknown (shipped: {', '.join(scenario_names())})")
+    return path

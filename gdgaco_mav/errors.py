@@ -86,6 +86,11 @@ class LinkError(GdgacoError, ConnectionError):
     exit_code = 4
 
 
+class TrafficDecodeError(GdgacoError, ValueError):
+    """A traffic message (ADSB_VEHICLE, OPEN_DRONE_ID_LOCATION) holds values no sender can mean
+    (latitude 149°, a non-finite altitude...): dropped and counted, never a track."""
+
+
 class MissionTransferError(LinkError):
     """A mission transfer failed; ``result`` is the MAV_MISSION_RESULT-based enum member."""
 

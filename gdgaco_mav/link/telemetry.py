@@ -2,11 +2,12 @@
 
 No I/O: ``Telemetry.update(now_s, msg)`` takes any pymavlink message (live or from a tlog);
 ``Telemetry.state`` is a :class:`VehicleState` snapshot; ``Telemetry.drain_traffic()`` hands
-the ADS-B reports received since the last call to the world layer as
-:class:`gdgaco_mav.world.traffic.TrafficReport` values.
+the ADS-B and Remote ID reports received since the last call to the world layer as
+:class:`gdgaco_mav.world.traffic.TrafficObservation` values (SI units, altitudes with their
+datum: decoded by :mod:`gdgaco_mav.link.traffic_decode`).
 
 Only the target vehicle's messages update the state (its system id, and its autopilot component
-for HEARTBEAT); ADSB_VEHICLE is taken from any source (the relay is often another component)
+for HEARTBEAT); ADSB_VEHICLE and OPEN_DRONE_ID_LOCATION are taken from any source (the relay is often another component)
 and keeps its source ids. GLOBAL_POSITION_INT with lat = lon = 0 is ignored: ArduPilot sends it
 before its EKF has an origin.
 """
@@ -15,11 +16,14 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import Counter
 from dataclasses import dataclass, replace
 from typing import Any
 
 from gdgaco_mav.link.mavlink import mavlink, mavutil
-from gdgaco_mav.world.traffic import TrafficReport
+from gdgaco_mav.errors import TrafficDecodeError
+from gdgaco_mav.link.traffic_decode import TRAFFIC_MESSAGES, decode_traffic
+from gdgaco_mav.world.traffic import TrafficObservation
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +80,10 @@ class VehicleState:
         return self.home_lat_deg is not None
 
 
+def _on_earth(lat_e7: int, lon_e7: int) -> bool:
+    return -900_000_000 <= lat_e7 <= 900_000_000 and -1_800_000_000 <= lon_e7 <= 1_800_000_000
+
+
 def mode_name(autopilot: int, vehicle_type: int, base_mode: int, custom_mode: int) -> str:
     """The flight mode name as MAVProxy prints it (pymavlink's per-vehicle tables)."""
     hb = mavlink.MAVLink_heartbeat_message(vehicle_type, autopilot, base_mode, custom_mode, 0, 3)
@@ -92,8 +100,9 @@ class Telemetry:
         self.system_id = system_id
         self.component_id = component_id
         self._state = VehicleState(system_id=system_id)
-        self._traffic: list[TrafficReport] = []
-        self.traffic_latest: dict[int, TrafficReport] = {}  #: ICAO address → last report
+        self._traffic: list[TrafficObservation] = []
+        self.traffic_latest: dict[str, TrafficObservation] = {}  #: track key ("adsb:ABC123") → last report
+        self.traffic_dropped: Counter[str] = Counter()  #: message type → reports that could not be decoded
         self.ignored_positions = 0  #: GLOBAL_POSITION_INT dropped because lat = lon = 0
         self._battery_status_s: float | None = None
 
@@ -101,16 +110,16 @@ class Telemetry:
     def state(self) -> VehicleState:
         return self._state
 
-    def drain_traffic(self) -> list[TrafficReport]:
-        """ADS-B reports received since the last call, oldest first."""
+    def drain_traffic(self) -> list[TrafficObservation]:
+        """ADS-B and Remote ID reports received since the last call, oldest first."""
         out, self._traffic = self._traffic, []
         return out
 
     def update(self, now_s: float, msg: Any) -> None:
         """Fold one message in (unknown or foreign messages are ignored)."""
         kind = msg.get_type()
-        if kind == "ADSB_VEHICLE":
-            self._on_adsb(msg)
+        if kind in TRAFFIC_MESSAGES:
+            self._on_traffic(kind, msg)
             return
         if msg.get_srcSystem() != self.system_id:
             return
@@ -134,16 +143,16 @@ class Telemetry:
                     system_status=int(m.system_status))
 
     def _position(self, now_s: float, m: Any) -> dict[str, Any] | None:
-        if m.lat == 0 and m.lon == 0:
-            self.ignored_positions += 1
+        if (m.lat == 0 and m.lon == 0) or not _on_earth(m.lat, m.lon):
+            self.ignored_positions += 1  # no EKF origin yet, or a corrupt frame
             return None
         return dict(position_s=now_s, lat_deg=m.lat / 1e7, lon_deg=m.lon / 1e7,
                     alt_amsl_m=m.alt / 1000.0, rel_alt_m=m.relative_alt / 1000.0,
                     vel_ned_m_s=(m.vx / 100.0, m.vy / 100.0, m.vz / 100.0),
-                    heading_deg=None if m.hdg == _UINT16_MAX else m.hdg / 100.0)
+                    heading_deg=m.hdg / 100.0 if m.hdg < 36000 else None)  # UINT16_MAX: unknown
 
     def _home(self, now_s: float, m: Any) -> dict[str, Any] | None:
-        if m.latitude == 0 and m.longitude == 0:
+        if (m.latitude == 0 and m.longitude == 0) or not _on_earth(m.latitude, m.longitude):
             return None
         return dict(home_lat_deg=m.latitude / 1e7, home_lon_deg=m.longitude / 1e7,
                     home_alt_amsl_m=m.altitude / 1000.0)
@@ -177,15 +186,15 @@ class Telemetry:
     def _reached(self, now_s: float, m: Any) -> dict[str, Any]:
         return dict(reached_seq=int(m.seq))
 
-    def _on_adsb(self, m: Any) -> None:
+    def _on_traffic(self, kind: str, m: Any) -> None:
         try:
-            report = TrafficReport.from_fields(m, source_system=m.get_srcSystem(),
-                                               source_component=m.get_srcComponent())
-        except (ValueError, TypeError) as exc:
-            log.debug("ADSB_VEHICLE dropped: %s", exc)
+            obs = decode_traffic(m)
+        except TrafficDecodeError as exc:
+            self.traffic_dropped[kind] += 1
+            log.debug("%s dropped: %s", kind, exc)
             return
-        self._traffic.append(report)
-        self.traffic_latest[report.icao_address] = report
+        self._traffic.append(obs)
+        self.traffic_latest[obs.key] = obs
 
 
 _UPDATES = {

@@ -1,180 +1,141 @@
-"""Traffic reports (ADS-B, Remote ID) and the traffic table that turns them into local tracks.
+"""Traffic observations (ADS-B, Remote ID) and the traffic table that turns them into local tracks.
 
-The world layer knows no MAVLink message class. The link layer converts ``ADSB_VEHICLE`` into a
-:class:`TrafficReport` and ``OPEN_DRONE_ID_LOCATION`` into a :class:`RemoteIdReport`; both keep
-the message's own units (degE7, mm, cdeg, cm/s) so the conversion is a field-by-field copy
-(``TrafficReport.from_fields(msg, ...)`` does it for any object with the MAVLink attribute names).
+The world layer knows no MAVLink message class and no MAVLink field layout: the link layer
+(:mod:`gdgaco_mav.link.traffic_decode`) turns ``ADSB_VEHICLE`` and ``OPEN_DRONE_ID_LOCATION``
+into :class:`TrafficObservation` values in SI units (degrees at the edge, metres, m/s, seconds),
+each altitude with its datum (:class:`AltitudeDatum`), velocities with their validity.
+
+The :class:`TrafficTable` converts every altitude to metres above mean sea level (the terrain's
+datum) with the per-source settings of ``[traffic]`` (:class:`~gdgaco_mav.config.TrafficParams`),
+refuses the ones it cannot convert (a WGS84 ellipsoid height without a geoid undulation, a
+pressure altitude without QNH, a height above the sender's take-off point) instead of labelling
+them as something they are not, and rejects implausible reports, first ones included.
 """
 
 from __future__ import annotations
 
 import enum
+import heapq
 import logging
 import math
 from collections import Counter
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Literal
 
-from gdgaco_mav.config import ThreatParams
+from gdgaco_mav.config import ThreatParams, TrafficParams, TrafficSourceParams
 from gdgaco_mav.geo.frame import LocalFrame
 from gdgaco_mav.world.obstacles import MovingObstacle
 
 log = logging.getLogger(__name__)
 
 
-class AdsbFlags(enum.IntFlag):
-    """``ADSB_FLAGS`` of the MAVLink common dialect."""
+class AltitudeDatum(str, enum.Enum):
+    """What an altitude is measured against."""
 
-    VALID_COORDS = 1
-    VALID_ALTITUDE = 2
-    VALID_HEADING = 4
-    VALID_VELOCITY = 8
-    VALID_CALLSIGN = 16
-    VALID_SQUAWK = 32
-    SIMULATED = 64
-    VERTICAL_VELOCITY_VALID = 128
-    BARO_VALID = 256
-    SOURCE_UAT = 32768
+    AMSL = "amsl"  #: above mean sea level (geometric: ADS-B GNSS altitude, MAVLink "Altitude (MSL)")
+    QNH = "qnh"  #: barometric on the local QNH (an altimeter reading, ≈ AMSL)
+    PRESSURE = "pressure"  #: pressure altitude on 1013.25 hPa (flight level; not AMSL)
+    WGS84_ELLIPSOID = "wgs84_ellipsoid"  #: above the WGS84 ellipsoid (GNSS HAE; AMSL = HAE − N)
+    HOME = "home"  #: above the own vehicle's home (ArduPilot SITL's traffic simulator)
+    TAKEOFF = "takeoff"  #: above the sender's take-off point (Remote ID height, reference 0)
+    GROUND = "ground"  #: above the ground under the sender (Remote ID height, reference 1)
 
 
-class AltitudeType(enum.IntEnum):
-    """``ADSB_ALTITUDE_TYPE``: what ``altitude_mm`` is measured against."""
+#: the ISA constants of the pressure-altitude formula (ICAO Doc 7488)
+_ISA_P0_HPA = 1013.25
+_ISA_K_M = 44330.77
+_ISA_EXP = 0.190263
 
-    PRESSURE_QNH = 0
-    GEOMETRIC = 1
+
+def pressure_to_qnh_altitude_m(pressure_altitude_m: float, qnh_hpa: float) -> float:
+    """Pressure altitude (1013.25 hPa datum) → altitude on the local QNH, by the ISA formula.
+
+    The static pressure is recovered from the pressure altitude and read again against QNH;
+    about +8.3 m per hPa of QNH above 1013.25 near sea level.
+    """
+    ratio = 1.0 - pressure_altitude_m / _ISA_K_M
+    if ratio <= 0:
+        return math.nan
+    p_hpa = _ISA_P0_HPA * ratio ** (1.0 / _ISA_EXP)
+    return _ISA_K_M * (1.0 - (p_hpa / qnh_hpa) ** _ISA_EXP)
 
 
-def _check_int(name: str, value: int, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise ValueError(f"{name}: expected an int in [{lo}, {hi}], got {value!r}")
+def _finite(**values: float) -> None:
+    for name, v in values.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{name}: expected a finite number, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class TrafficReport:
-    """One ``ADSB_VEHICLE`` report, in MAVLink units.
+class Altitude:
+    """One altitude and its datum."""
 
-    ``ver_velocity_cm_s`` is positive UP (as MAVLink defines it). ``tslc_s`` is the age of the
-    report at the sender (time since last communication). ``source_system``/``source_component``
-    say who relayed it, so a per-source altitude offset can be applied.
+    value_m: float
+    datum: AltitudeDatum
+
+    def __post_init__(self) -> None:
+        _finite(value_m=self.value_m)
+        if not isinstance(self.datum, AltitudeDatum):
+            raise ValueError(f"datum: expected an AltitudeDatum, got {self.datum!r}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrafficObservation:
+    """One traffic report in SI units, as the link layer decoded it.
+
+    ``lat_deg``/``lon_deg`` are ``None`` when the report carries no position. ``altitudes``
+    lists what the report says about height, best first (empty: unknown). The velocity is
+    east/north/up in m/s; each part counts only with its validity flag (``False``: the value is
+    0 and means nothing). ``age_s`` is the age of the position at the sender (ADS-B ``tslc``).
+    ``from_local_system``: the report describes the system that relayed it (a Remote ID message
+    with an all-zero ``id_or_mac``: the vehicle's own transmitter), so it is the own ship.
     """
 
-    icao_address: int
-    lat_e7: int
-    lon_e7: int
-    altitude_mm: int
-    altitude_type: int = AltitudeType.PRESSURE_QNH
-    heading_cdeg: int = 0
-    hor_velocity_cm_s: int = 0
-    ver_velocity_cm_s: int = 0
-    flags: int = 0
-    tslc_s: int = 0
+    source: Literal["adsb", "remote_id"]
+    ident: str  #: ICAO address in hex (ADS-B) or the Remote ID (UAS id or MAC in hex)
+    lat_deg: float | None
+    lon_deg: float | None
+    altitudes: tuple[Altitude, ...] = ()
+    velocity_east_m_s: float = 0.0
+    velocity_north_m_s: float = 0.0
+    velocity_up_m_s: float = 0.0
+    horizontal_velocity_valid: bool = False
+    vertical_velocity_valid: bool = False
+    age_s: float = 0.0
+    icao_address: int | None = None
     callsign: str = ""
-    emitter_type: int = 0
-    squawk: int = 0
+    emitter_type: int = 0  #: ADSB_EMITTER_TYPE or MAV_ODID_UA_TYPE, as sent (0 = unknown)
+    simulated: bool = False
+    from_local_system: bool = False
     source_system: int = 0
     source_component: int = 0
 
     def __post_init__(self) -> None:
-        _check_int("icao_address", self.icao_address, 0, 0xFFFFFFFF)
-        _check_int("lat_e7", self.lat_e7, -2**31, 2**31 - 1)
-        _check_int("lon_e7", self.lon_e7, -2**31, 2**31 - 1)
-        _check_int("altitude_mm", self.altitude_mm, -2**31, 2**31 - 1)
-        _check_int("heading_cdeg", self.heading_cdeg, 0, 65535)
-        _check_int("hor_velocity_cm_s", self.hor_velocity_cm_s, 0, 65535)
-        _check_int("ver_velocity_cm_s", self.ver_velocity_cm_s, -32768, 32767)
-        _check_int("flags", self.flags, 0, 65535)
-        _check_int("tslc_s", self.tslc_s, 0, 255)
-
-    def has(self, flag: AdsbFlags) -> bool:
-        return bool(self.flags & flag)
-
-    @classmethod
-    def from_fields(cls, msg: Any, *, source_system: int = 0, source_component: int = 0) -> "TrafficReport":
-        """Build from any object carrying ``ADSB_VEHICLE``'s attribute names (a pymavlink message)."""
-        callsign = getattr(msg, "callsign", "")
-        if isinstance(callsign, bytes):
-            callsign = callsign.decode("ascii", "replace")
-        return cls(icao_address=int(msg.ICAO_address), lat_e7=int(msg.lat), lon_e7=int(msg.lon),
-                   altitude_mm=int(msg.altitude), altitude_type=int(msg.altitude_type),
-                   heading_cdeg=int(msg.heading), hor_velocity_cm_s=int(msg.hor_velocity),
-                   ver_velocity_cm_s=int(msg.ver_velocity), flags=int(msg.flags), tslc_s=int(msg.tslc),
-                   callsign=str(callsign).rstrip("\x00 "), emitter_type=int(getattr(msg, "emitter_type", 0)),
-                   squawk=int(getattr(msg, "squawk", 0)),
-                   source_system=source_system, source_component=source_component)
-
-
-# OPEN_DRONE_ID_LOCATION "unknown" sentinels (MAVLink common.xml)
-ODID_DIRECTION_UNKNOWN_CDEG = 36100
-ODID_SPEED_H_UNKNOWN_CM_S = 25500
-ODID_SPEED_V_UNKNOWN_CM_S = 6300
-ODID_ALT_UNKNOWN_M = -1000.0
-ODID_TIMESTAMP_UNKNOWN_S = 0xFFFF
-
-
-class OdidHeightRef(enum.IntEnum):
-    """``MAV_ODID_HEIGHT_REF``."""
-
-    OVER_TAKEOFF = 0
-    OVER_GROUND = 1
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class RemoteIdReport:
-    """One ``OPEN_DRONE_ID_LOCATION`` report (Remote ID), in MAVLink units.
-
-    ``id_or_mac`` identifies the sender (20 bytes, zeros when unknown); ``uas_id`` is the
-    serial/registration from ``OPEN_DRONE_ID_BASIC_ID`` when the link layer has one. Unknown
-    values carry MAVLink's sentinels (direction 36100, speeds 25500/6300, altitudes -1000 m,
-    latitude = longitude = 0 for "no position").
-    """
-
-    id_or_mac: bytes = b""
-    uas_id: str = ""
-    status: int = 0
-    direction_cdeg: int = ODID_DIRECTION_UNKNOWN_CDEG
-    speed_horizontal_cm_s: int = ODID_SPEED_H_UNKNOWN_CM_S
-    speed_vertical_cm_s: int = ODID_SPEED_V_UNKNOWN_CM_S  #: positive up
-    lat_e7: int = 0
-    lon_e7: int = 0
-    altitude_barometric_m: float = ODID_ALT_UNKNOWN_M
-    altitude_geodetic_m: float = ODID_ALT_UNKNOWN_M
-    height_reference: int = OdidHeightRef.OVER_TAKEOFF
-    height_m: float = ODID_ALT_UNKNOWN_M
-    timestamp_s: float = ODID_TIMESTAMP_UNKNOWN_S  #: seconds after the full hour (UTC)
-    source_system: int = 0
-    source_component: int = 0
-
-    def __post_init__(self) -> None:
-        _check_int("direction_cdeg", self.direction_cdeg, 0, 65535)
-        _check_int("speed_horizontal_cm_s", self.speed_horizontal_cm_s, 0, 65535)
-        _check_int("speed_vertical_cm_s", self.speed_vertical_cm_s, -32768, 32767)
-        _check_int("lat_e7", self.lat_e7, -2**31, 2**31 - 1)
-        _check_int("lon_e7", self.lon_e7, -2**31, 2**31 - 1)
-        if not self.id_or_mac.strip(b"\x00") and not self.uas_id:
-            raise ValueError("remote id report: need id_or_mac or uas_id")
+        if self.source not in ("adsb", "remote_id"):
+            raise ValueError(f"source: expected 'adsb' or 'remote_id', got {self.source!r}")
+        if not self.ident:
+            raise ValueError("ident: must not be empty")
+        if (self.lat_deg is None) != (self.lon_deg is None):
+            raise ValueError("lat_deg/lon_deg: both or neither")
+        if self.lat_deg is not None:
+            _finite(lat_deg=self.lat_deg, lon_deg=self.lon_deg)
+            if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
+                raise ValueError(f"position {self.lat_deg}, {self.lon_deg}: outside -90..90, -180..180")
+        _finite(velocity_east_m_s=self.velocity_east_m_s, velocity_north_m_s=self.velocity_north_m_s,
+                velocity_up_m_s=self.velocity_up_m_s, age_s=self.age_s)
+        if self.age_s < 0:
+            raise ValueError(f"age_s: must be >= 0, got {self.age_s}")
+        if not all(isinstance(a, Altitude) for a in self.altitudes):
+            raise ValueError("altitudes: expected Altitude values")
 
     @property
     def key(self) -> str:
-        """Track key: the UAS id when known, else the hex of ``id_or_mac``."""
-        return self.uas_id or self.id_or_mac.rstrip(b"\x00").hex()
+        """Track key: ``adsb:ABC123`` or ``rid:<id>``."""
+        return f"{'adsb' if self.source == 'adsb' else 'rid'}:{self.ident}"
 
-    @classmethod
-    def from_fields(cls, msg: Any, *, uas_id: str = "", source_system: int = 0,
-                    source_component: int = 0) -> "RemoteIdReport":
-        """Build from any object with ``OPEN_DRONE_ID_LOCATION``'s attribute names."""
-        raw = getattr(msg, "id_or_mac", b"")
-        if isinstance(raw, (list, tuple)):
-            raw = bytes(raw)
-        elif isinstance(raw, str):
-            raw = raw.encode("latin-1")
-        return cls(id_or_mac=bytes(raw), uas_id=uas_id, status=int(msg.status),
-                   direction_cdeg=int(msg.direction), speed_horizontal_cm_s=int(msg.speed_horizontal),
-                   speed_vertical_cm_s=int(msg.speed_vertical), lat_e7=int(msg.latitude),
-                   lon_e7=int(msg.longitude), altitude_barometric_m=float(msg.altitude_barometric),
-                   altitude_geodetic_m=float(msg.altitude_geodetic), height_reference=int(msg.height_reference),
-                   height_m=float(msg.height), timestamp_s=float(msg.timestamp),
-                   source_system=source_system, source_component=source_component)
+    @property
+    def has_position(self) -> bool:
+        return self.lat_deg is not None
 
 
 # --- the traffic table ---------------------------------------------------------------------
@@ -188,10 +149,11 @@ class Outcome(str, enum.Enum):
     OWN = "own"  #: the own vehicle: ignored
     # rejections (counted in TrafficTable.rejected)
     NO_POSITION = "no_position"
-    BAD_COORDS = "bad_coords"
     OUTSIDE_WORLD = "outside_world"
     STALE = "stale"
     OUT_OF_ORDER = "out_of_order"
+    IMPLAUSIBLE_SPEED = "implausible_speed"  #: reported speed above max_plausible_speed_m_s
+    IMPLAUSIBLE_ALTITUDE = "implausible_altitude"  #: outside [min_altitude_m, max_altitude_m] AMSL
     JUMP = "jump"
     INCONSISTENT = "inconsistent"
 
@@ -200,8 +162,9 @@ class Outcome(str, enum.Enum):
         return self in _REJECTIONS
 
 
-_REJECTIONS = frozenset({Outcome.NO_POSITION, Outcome.BAD_COORDS, Outcome.OUTSIDE_WORLD, Outcome.STALE,
-                         Outcome.OUT_OF_ORDER, Outcome.JUMP, Outcome.INCONSISTENT})
+_REJECTIONS = frozenset({Outcome.NO_POSITION, Outcome.OUTSIDE_WORLD, Outcome.STALE, Outcome.OUT_OF_ORDER,
+                         Outcome.IMPLAUSIBLE_SPEED, Outcome.IMPLAUSIBLE_ALTITUDE, Outcome.JUMP,
+                         Outcome.INCONSISTENT})
 _MAX_LOCAL_M = 1_000_000.0  #: beyond 1000 km from the frame origin a position is not "in the world"
 
 
@@ -209,20 +172,21 @@ _MAX_LOCAL_M = 1_000_000.0  #: beyond 1000 km from the frame origin a position i
 class Track:
     """A traffic track in the local frame (a snapshot; the table keeps its own state)."""
 
-    key: str  #: "adsb:ABC123" or "rid:<uas id>"
+    key: str  #: "adsb:ABC123" or "rid:<id>"
     source: str  #: "adsb" or "remote_id"
     icao_address: int | None
     callsign: str
-    t_s: float  #: time of the position (receive time − tslc)
+    t_s: float  #: time of the position (receive time − age)
     x_m: float
     y_m: float
-    z_m: float  #: AMSL (offset applied); NaN when the altitude is unknown
+    z_m: float  #: AMSL; NaN when the altitude is unknown or could not be converted
     vx_m_s: float
     vy_m_s: float
     vz_m_s: float
-    altitude_type: int  #: AltitudeType of the last report (kept, not converted)
+    altitude_datum: str  #: the datum the altitude was converted from ("" when unknown)
     velocity: str  #: "reported", "estimated" (from successive positions) or "unknown"
     reports: int
+    emitter_type: int
     source_system: int
     source_component: int
 
@@ -230,126 +194,160 @@ class Track:
     def speed_m_s(self) -> float:
         return math.sqrt(self.vx_m_s ** 2 + self.vy_m_s ** 2 + self.vz_m_s ** 2)
 
-    def to_obstacle(self, radius_m: float) -> MovingObstacle:
-        """The track as a constant-velocity obstacle; an unknown altitude spans every height."""
+    def to_obstacle(self, radius_m: float, height_m: float | None = None) -> MovingObstacle:
+        """The track as a constant-velocity obstacle (a cylinder of ``height_m`` when given);
+        an unknown altitude spans every height."""
         if math.isnan(self.z_m):
             return MovingObstacle(id=self.key, x_m=self.x_m, y_m=self.y_m, z_m=0.0, vx_m_s=self.vx_m_s,
                                   vy_m_s=self.vy_m_s, vz_m_s=0.0, radius_m=radius_m, t0_s=self.t_s,
                                   height_m=math.inf)
         return MovingObstacle(id=self.key, x_m=self.x_m, y_m=self.y_m, z_m=self.z_m, vx_m_s=self.vx_m_s,
-                              vy_m_s=self.vy_m_s, vz_m_s=self.vz_m_s, radius_m=radius_m, t0_s=self.t_s)
+                              vy_m_s=self.vy_m_s, vz_m_s=self.vz_m_s, radius_m=radius_m, t0_s=self.t_s,
+                              height_m=height_m)
 
 
 @dataclass(slots=True)
 class _Obs:
-    """One report converted to the local frame."""
+    """One observation placed in the local frame."""
 
     key: str
-    source: str
-    icao: int | None
-    callsign: str
     t_s: float
     x: float
     y: float
     z: float
+    datum: str
     v: tuple[float, float, float] | None
-    alt_type: int
-    sys: int
-    comp: int
+    src: TrafficObservation
 
 
 class TrafficTable:
-    """ADS-B and Remote ID reports → tracks in the local frame, with plausibility checks.
+    """Traffic observations → tracks in the local frame, with plausibility checks.
 
     * ``now_s`` is passed in on every call (simulated or monotonic time; no clock inside).
-    * ADS-B: ``VALID_COORDS`` is required; the altitude is used only with ``VALID_ALTITUDE``
-      (else unknown: the track spans every height); the horizontal velocity only with both
-      ``VALID_HEADING`` and ``VALID_VELOCITY`` (else estimated from successive positions); the
-      vertical velocity with ``VERTICAL_VELOCITY_VALID`` or ``VALID_VELOCITY`` (senders older
-      than the 128 flag set only the latter). The position is dated ``now_s - tslc_s``.
-    * Remote ID: position required (lat = lon = 0 means none); geodetic altitude preferred
-      (``AltitudeType.GEOMETRIC``), else barometric (``PRESSURE_QNH``); MAVLink's "unknown"
-      sentinels honoured; dated on receipt.
-    * ``altitude_offset_m`` maps a source ``(system, component)`` or ``system`` to metres added
-      to its altitudes (ArduPilot's SITL traffic reports heights relative to home labelled QNH:
-      give the home altitude for that source). The altitude type is kept on the track.
-    * Rejected and counted in :attr:`rejected`: no position, coordinates out of range or outside
-      ``world_bounds_local`` (x0, y0, x1, y1) (or further than 1000 km from the frame origin),
-      older than ``track_expiry_s``, out of order, a jump faster than
-      ``max_plausible_speed_m_s``, a position contradicting the track's own velocity by more
-      than ``track_position_tolerance_m + track_velocity_tolerance_m_s · Δt``. After
-      ``track_reset_after`` consecutive rejections the track restarts from the latest report
-      (so one bad first report cannot lock a track out).
-    * Tracks expire ``track_expiry_s`` after their last accepted position. The own vehicle
-      (``own_icao`` for ADS-B, ``own_system_id`` as the source of Remote ID) is ignored.
+    * The position is dated ``now_s - age_s``. Without a valid horizontal velocity the velocity
+      is estimated from successive positions; the vertical velocity is used only when valid.
+    * Altitudes → AMSL, the first of the report's altitudes that can be converted: AMSL and QNH
+      as they are, WGS84 ellipsoid heights minus ``geoid_undulation_m``, pressure altitudes on
+      ``qnh_hpa``, heights above home plus the home altitude (:meth:`set_home_altitude`), then
+      the source's ``altitude_offset_m``. A source's ``altitude_reference`` (``[[traffic.sources]]``)
+      says what its first altitude really is when the message's label is wrong. An altitude that
+      cannot be converted is refused (counted in :attr:`altitude_refused`, logged once per datum):
+      the track then spans every height.
+    * Rejected and counted in :attr:`rejected`, the first report of a track included: no
+      position, outside ``world_bounds_local`` (x0, y0, x1, y1) or further than 1000 km from the
+      frame origin, older than ``track_expiry_s``, a reported speed above
+      ``max_plausible_speed_m_s``, an altitude outside ``[min_altitude_m, max_altitude_m]``,
+      out of order, a jump faster than ``max_plausible_speed_m_s``, a position contradicting
+      the track's own velocity by more than ``track_position_tolerance_m +
+      track_velocity_tolerance_m_s · Δt``. After ``track_reset_after`` consecutive rejections of
+      the last two kinds the track restarts from the latest report.
+    * The own vehicle is never a track: ``own_icao`` (ADS-B), ``own_remote_ids`` (Remote ID),
+      Remote ID reports of the local system, and Remote ID relayed by ``own_system_id``.
+    * Tracks are kept by key and expire ``track_expiry_s`` after their last accepted position
+      (a heap of expiry times: ingest costs the same with 10 or 10 000 tracks).
     """
 
     def __init__(self, frame: LocalFrame, *, params: ThreatParams | None = None,
+                 traffic: TrafficParams | None = None,
                  world_bounds_local: tuple[float, float, float, float] | None = None,
                  own_icao: int | None = None, own_system_id: int | None = None,
-                 altitude_offset_m: Mapping[int | tuple[int, int], float] | None = None) -> None:
+                 own_remote_ids: tuple[str, ...] = (), home_alt_amsl_m: float | None = None) -> None:
         self.frame = frame
         self.params = params if params is not None else ThreatParams()
+        self.traffic = traffic if traffic is not None else TrafficParams()
         self.world_bounds_local = world_bounds_local
-        self.own_icao = own_icao
+        self.own_icaos: set[int] = {i for i in (own_icao, self.traffic.own_icao or None) if i}
+        self.own_remote_ids: set[str] = {s for s in (*own_remote_ids, self.traffic.own_remote_id) if s}
         self.own_system_id = own_system_id
-        self.altitude_offset_m = dict(altitude_offset_m or {})
+        self.home_alt_amsl_m = home_alt_amsl_m
         self.rejected: Counter[str] = Counter()
+        self.altitude_refused: Counter[str] = Counter()  #: datum → altitudes not converted
         self.accepted = 0
+        self.own = 0  #: reports of the own vehicle ignored
         self._tracks: dict[str, Track] = {}
         self._strikes: dict[str, int] = {}
+        self._expiry: list[tuple[float, str]] = []  #: (track time, key) heap, stale entries skipped
+        self._sources = {(s.system, s.component): s for s in self.traffic.sources}
+
+    # --- own ship ------------------------------------------------------------------------
+    def add_own_icao(self, icao: int) -> None:
+        """Declare an ICAO address as the own vehicle's (e.g. the autopilot's ``ADSB_ICAO_ID``)."""
+        if icao:
+            self.own_icaos.add(int(icao))
+            for key in [k for k, t in self._tracks.items() if t.icao_address == icao]:
+                self._drop(key)
+
+    def set_home_altitude(self, home_alt_amsl_m: float | None) -> None:
+        """The own vehicle's home altitude (AMSL), for sources whose heights are above home."""
+        if home_alt_amsl_m is None or math.isfinite(home_alt_amsl_m):
+            self.home_alt_amsl_m = home_alt_amsl_m
+
+    def _is_own(self, o: TrafficObservation) -> bool:
+        if o.icao_address is not None and o.icao_address in self.own_icaos:
+            return True
+        if o.source == "remote_id":
+            return (o.from_local_system or o.ident in self.own_remote_ids
+                    or (self.own_system_id is not None and o.source_system == self.own_system_id))
+        return False
 
     # --- conversion ----------------------------------------------------------------------
-    def _offset(self, sys: int, comp: int) -> float:
-        if (sys, comp) in self.altitude_offset_m:
-            return float(self.altitude_offset_m[(sys, comp)])
-        return float(self.altitude_offset_m.get(sys, 0.0))
+    def _source(self, o: TrafficObservation) -> TrafficSourceParams | None:
+        return self._sources.get((o.source_system, o.source_component)) or self._sources.get((o.source_system, 0))
 
-    def _convert_adsb(self, r: TrafficReport, now_s: float) -> _Obs | Outcome:
-        if self.own_icao is not None and r.icao_address == self.own_icao:
+    def _to_amsl(self, value_m: float, datum: AltitudeDatum) -> float | None:
+        tp = self.traffic
+        if datum in (AltitudeDatum.AMSL, AltitudeDatum.QNH):
+            return value_m
+        if datum is AltitudeDatum.WGS84_ELLIPSOID and tp.geoid_undulation_m is not None:
+            return value_m - tp.geoid_undulation_m
+        if datum is AltitudeDatum.PRESSURE and tp.qnh_hpa is not None:
+            z = pressure_to_qnh_altitude_m(value_m, tp.qnh_hpa)
+            return z if math.isfinite(z) else None
+        if datum is AltitudeDatum.HOME and self.home_alt_amsl_m is not None:
+            return value_m + self.home_alt_amsl_m
+        return None
+
+    def _refuse(self, datum: AltitudeDatum) -> None:
+        if not self.altitude_refused[datum.value]:
+            why = {AltitudeDatum.WGS84_ELLIPSOID: "WGS84 ellipsoid height and no [traffic] geoid_undulation_m",
+                   AltitudeDatum.PRESSURE: "pressure altitude (1013.25 hPa) and no [traffic] qnh_hpa",
+                   AltitudeDatum.HOME: "height above home and the home altitude is not known yet"}
+            log.warning("traffic altitude refused: %s; such tracks span every height",
+                        why.get(datum, f"height above {datum.value}: no datum to convert it from"))
+        self.altitude_refused[datum.value] += 1
+
+    def _altitude(self, o: TrafficObservation) -> tuple[float, str]:
+        src = self._source(o)
+        offset = src.altitude_offset_m if src is not None else 0.0
+        for i, alt in enumerate(o.altitudes):
+            datum = alt.datum
+            if i == 0 and src is not None and src.altitude_reference != "reported":
+                datum = AltitudeDatum(src.altitude_reference)
+            z = self._to_amsl(alt.value_m, datum)
+            if z is None:
+                self._refuse(datum)
+                continue
+            return z + offset, datum.value
+        return math.nan, ""
+
+    def _place(self, o: TrafficObservation, now_s: float) -> _Obs | Outcome:
+        if self._is_own(o):
             return Outcome.OWN
-        if not r.has(AdsbFlags.VALID_COORDS):
+        if o.lat_deg is None or o.lon_deg is None:
             return Outcome.NO_POSITION
-        if r.tslc_s > self.params.track_expiry_s:
+        if o.age_s > self.params.track_expiry_s:
             return Outcome.STALE
-        z = r.altitude_mm / 1000.0 + self._offset(r.source_system, r.source_component) \
-            if r.has(AdsbFlags.VALID_ALTITUDE) else math.nan
         v = None
-        if r.has(AdsbFlags.VALID_HEADING) and r.has(AdsbFlags.VALID_VELOCITY):
-            h = r.hor_velocity_cm_s / 100.0
-            hdg = math.radians(r.heading_cdeg / 100.0)
-            vz = r.ver_velocity_cm_s / 100.0 if (r.has(AdsbFlags.VERTICAL_VELOCITY_VALID)
-                                                 or r.has(AdsbFlags.VALID_VELOCITY)) else 0.0
-            v = (h * math.sin(hdg), h * math.cos(hdg), vz)
-        return self._place(f"adsb:{r.icao_address:06X}", "adsb", r.icao_address, r.callsign, now_s - r.tslc_s,
-                           r.lat_e7, r.lon_e7, z, v, int(r.altitude_type), r.source_system, r.source_component)
-
-    def _convert_rid(self, r: RemoteIdReport, now_s: float) -> _Obs | Outcome:
-        if self.own_system_id is not None and r.source_system == self.own_system_id:
-            return Outcome.OWN
-        if r.lat_e7 == 0 and r.lon_e7 == 0:
-            return Outcome.NO_POSITION
-        off = self._offset(r.source_system, r.source_component)
-        if r.altitude_geodetic_m != ODID_ALT_UNKNOWN_M:
-            z, alt_type = r.altitude_geodetic_m + off, AltitudeType.GEOMETRIC
-        elif r.altitude_barometric_m != ODID_ALT_UNKNOWN_M:
-            z, alt_type = r.altitude_barometric_m + off, AltitudeType.PRESSURE_QNH
-        else:
-            z, alt_type = math.nan, AltitudeType.GEOMETRIC
-        v = None
-        if r.direction_cdeg < 36000 and r.speed_horizontal_cm_s != ODID_SPEED_H_UNKNOWN_CM_S:
-            h = r.speed_horizontal_cm_s / 100.0
-            hdg = math.radians(r.direction_cdeg / 100.0)
-            vz = 0.0 if r.speed_vertical_cm_s == ODID_SPEED_V_UNKNOWN_CM_S else r.speed_vertical_cm_s / 100.0
-            v = (h * math.sin(hdg), h * math.cos(hdg), vz)
-        return self._place(f"rid:{r.key}", "remote_id", None, r.uas_id, now_s, r.lat_e7, r.lon_e7, z, v,
-                           int(alt_type), r.source_system, r.source_component)
-
-    def _place(self, key, source, icao, callsign, t_s, lat_e7, lon_e7, z, v, alt_type, sys, comp) -> _Obs | Outcome:
-        lat, lon = lat_e7 / 1e7, lon_e7 / 1e7
-        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-            return Outcome.BAD_COORDS
-        x, y, _ = self.frame.to_local(lat, lon)
+        if o.horizontal_velocity_valid:
+            v = (o.velocity_east_m_s, o.velocity_north_m_s, o.velocity_up_m_s if o.vertical_velocity_valid else 0.0)
+            if math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) > self.params.max_plausible_speed_m_s:
+                return Outcome.IMPLAUSIBLE_SPEED
+        elif o.vertical_velocity_valid and abs(o.velocity_up_m_s) > self.params.max_plausible_speed_m_s:
+            return Outcome.IMPLAUSIBLE_SPEED
+        z, datum = self._altitude(o)
+        if not math.isnan(z) and not (self.traffic.min_altitude_m <= z <= self.traffic.max_altitude_m):
+            return Outcome.IMPLAUSIBLE_ALTITUDE
+        x, y, _ = self.frame.to_local(o.lat_deg, o.lon_deg)
         x, y = float(x), float(y)
         if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > _MAX_LOCAL_M:
             return Outcome.OUTSIDE_WORLD
@@ -357,41 +355,44 @@ class TrafficTable:
             x0, y0, x1, y1 = self.world_bounds_local
             if not (x0 <= x <= x1 and y0 <= y <= y1):
                 return Outcome.OUTSIDE_WORLD
-        return _Obs(key=key, source=source, icao=icao, callsign=callsign, t_s=t_s, x=x, y=y, z=z, v=v,
-                    alt_type=alt_type, sys=sys, comp=comp)
+        t_s = float(now_s) - o.age_s
+        if not math.isfinite(t_s):
+            return Outcome.OUT_OF_ORDER
+        return _Obs(key=o.key, t_s=t_s, x=x, y=y, z=z, datum=datum, v=v, src=o)
 
     # --- ingest --------------------------------------------------------------------------
-    def ingest(self, report: TrafficReport | RemoteIdReport, now_s: float) -> Outcome:
-        """Take one report received at ``now_s``; returns what was done with it."""
-        if isinstance(report, TrafficReport):
-            obs = self._convert_adsb(report, now_s)
-        elif isinstance(report, RemoteIdReport):
-            obs = self._convert_rid(report, now_s)
-        else:
-            raise TypeError(f"not a traffic report: {type(report).__name__}")
-        if isinstance(obs, Outcome):
-            return self._count(obs)
+    def ingest(self, obs: TrafficObservation, now_s: float) -> Outcome:
+        """Take one observation received at ``now_s``; returns what was done with it."""
+        if not isinstance(obs, TrafficObservation):
+            raise TypeError(f"not a traffic observation: {type(obs).__name__}")
+        if not math.isfinite(now_s):
+            raise ValueError(f"now_s: expected a finite time, got {now_s!r}")
+        placed = self._place(obs, now_s)
+        if isinstance(placed, Outcome):
+            if placed is Outcome.OWN:
+                self.own += 1
+            return self._count(placed)
         self._expire(now_s)
-        old = self._tracks.get(obs.key)
+        old = self._tracks.get(placed.key)
         if old is None:
-            self._tracks[obs.key] = self._new_track(obs, None)
-            self._strikes[obs.key] = 0
+            self._set(self._new_track(placed, None))
+            self._strikes[placed.key] = 0
             self.accepted += 1
             return Outcome.NEW_TRACK
-        verdict = self._check(old, obs)
+        verdict = self._check(old, placed)
         if verdict is Outcome.DUPLICATE:
             return verdict
         if verdict is not None:
-            self._strikes[obs.key] = self._strikes.get(obs.key, 0) + 1
-            if self._strikes[obs.key] >= self.params.track_reset_after and verdict is not Outcome.OUT_OF_ORDER:
-                self._tracks[obs.key] = self._new_track(obs, None)
-                self._strikes[obs.key] = 0
+            self._strikes[placed.key] = self._strikes.get(placed.key, 0) + 1
+            if self._strikes[placed.key] >= self.params.track_reset_after and verdict is not Outcome.OUT_OF_ORDER:
+                self._set(self._new_track(placed, None))
+                self._strikes[placed.key] = 0
                 self._count(verdict)
-                log.info("track %s reset after %d rejected reports", obs.key, self.params.track_reset_after)
+                log.info("track %s reset after %d rejected reports", placed.key, self.params.track_reset_after)
                 return Outcome.RESET
             return self._count(verdict)
-        self._strikes[obs.key] = 0
-        self._tracks[obs.key] = self._new_track(obs, old)
+        self._strikes[placed.key] = 0
+        self._set(self._new_track(placed, old))
         self.accepted += 1
         return Outcome.ACCEPTED
 
@@ -423,21 +424,45 @@ class TrafficTable:
             v, how = obs.v, "reported"
         elif old is not None and obs.t_s > old.t_s:
             dt = obs.t_s - old.t_s
-            vz = 0.0 if (math.isnan(obs.z) or math.isnan(old.z_m)) else (obs.z - old.z_m) / dt
+            if obs.src.vertical_velocity_valid:
+                vz = obs.src.velocity_up_m_s
+            else:
+                vz = 0.0 if (math.isnan(obs.z) or math.isnan(old.z_m)) else (obs.z - old.z_m) / dt
             v, how = ((obs.x - old.x_m) / dt, (obs.y - old.y_m) / dt, vz), "estimated"
         else:
-            v, how = (0.0, 0.0, 0.0), "unknown"
-        return Track(key=obs.key, source=obs.source, icao_address=obs.icao, callsign=obs.callsign, t_s=obs.t_s,
+            vz = obs.src.velocity_up_m_s if obs.src.vertical_velocity_valid else 0.0
+            v, how = (0.0, 0.0, vz), "unknown"
+        o = obs.src
+        return Track(key=obs.key, source=o.source, icao_address=o.icao_address, callsign=o.callsign, t_s=obs.t_s,
                      x_m=obs.x, y_m=obs.y, z_m=obs.z, vx_m_s=v[0], vy_m_s=v[1], vz_m_s=v[2],
-                     altitude_type=obs.alt_type, velocity=how, reports=1 + (old.reports if old else 0),
-                     source_system=obs.sys, source_component=obs.comp)
+                     altitude_datum=obs.datum, velocity=how, reports=1 + (old.reports if old else 0),
+                     emitter_type=o.emitter_type, source_system=o.source_system,
+                     source_component=o.source_component)
+
+    def _set(self, track: Track) -> None:
+        self._tracks[track.key] = track
+        heapq.heappush(self._expiry, (track.t_s, track.key))
+        if len(self._expiry) > 4 * len(self._tracks) + 64:  # drop the superseded entries now and then
+            self._expiry = [(t.t_s, k) for k, t in self._tracks.items()]
+            heapq.heapify(self._expiry)
+
+    def _drop(self, key: str) -> None:
+        self._tracks.pop(key, None)
+        self._strikes.pop(key, None)
 
     # --- reading -------------------------------------------------------------------------
     def _expire(self, now_s: float) -> None:
-        for key in [k for k, t in self._tracks.items() if now_s - t.t_s > self.params.track_expiry_s]:
-            del self._tracks[key]
-            self._strikes.pop(key, None)
-            log.debug("track %s expired", key)
+        limit = now_s - self.params.track_expiry_s
+        heap = self._expiry
+        while heap and heap[0][0] < limit:
+            t_s, key = heapq.heappop(heap)
+            tr = self._tracks.get(key)
+            if tr is not None and tr.t_s == t_s:  # else superseded by a newer position
+                self._drop(key)
+                log.debug("track %s expired", key)
+
+    def __len__(self) -> int:
+        return len(self._tracks)
 
     def tracks(self, now_s: float) -> list[Track]:
         """The live tracks at ``now_s`` (expired ones dropped), sorted by key."""

@@ -6,7 +6,7 @@ import pytest
 
 from gdgaco_mav.link.mavlink import mavlink, mavutil
 from gdgaco_mav.link.telemetry import Telemetry, message_interval_command
-from gdgaco_mav.world.traffic import TrafficReport
+from gdgaco_mav.world.traffic import AltitudeDatum, TrafficObservation
 from tests.link._peers import Wire
 
 
@@ -68,17 +68,46 @@ def test_mission_current_and_reached(wire):
     assert (t.state.mission_seq, t.state.mission_total, t.state.reached_seq) == (3, 5, 2)
 
 
-def test_adsb__becomes_traffic_reports_from_any_source(wire):
+def test_adsb__becomes_si_observations_from_any_source(wire):
     t = Telemetry()
     adsb = mavlink.MAVLink_adsb_vehicle_message(0xABCDEF, -353600000, 1491600000, 0, 700000, 9000, 5000,
                                                 -100, b"QFA12\x00\x00\x00\x00", 1, 1, 0x1FF, 1200)
     t.update(1.0, wire.from_other(adsb, 1, 156))
     reports = t.drain_traffic()
-    assert len(reports) == 1 and isinstance(reports[0], TrafficReport)
+    assert len(reports) == 1 and isinstance(reports[0], TrafficObservation)
     r = reports[0]
-    assert (r.icao_address, r.lat_e7, r.altitude_mm, r.callsign, r.source_component) == \
-        (0xABCDEF, -353600000, 700000, "QFA12", 156)
-    assert t.drain_traffic() == [] and 0xABCDEF in t.traffic_latest
+    assert (r.icao_address, r.lat_deg, r.callsign, r.source_component, r.age_s) == \
+        (0xABCDEF, -35.36, "QFA12", 156, 1.0)
+    assert r.altitudes[0].value_m == 700.0 and r.altitudes[0].datum is AltitudeDatum.QNH
+    # heading 90 deg at 50 m/s, 1 m/s down; both velocity parts valid with flags 0x1FF
+    assert r.velocity_east_m_s == pytest.approx(50.0) and abs(r.velocity_north_m_s) < 1e-9
+    assert r.velocity_up_m_s == -1.0 and r.horizontal_velocity_valid and r.vertical_velocity_valid
+    assert t.drain_traffic() == [] and "adsb:ABCDEF" in t.traffic_latest
+
+
+def test_open_drone_id_location__decoded_with_ellipsoid_and_pressure_datums(wire):
+    t = Telemetry()
+    rid = mavlink.MAVLink_open_drone_id_location_message(
+        0, 0, bytes(range(1, 21)), 2, 18000, 500, -150, 501000000, 85000000, 390.0, 437.0, 0, 60.0,
+        0, 0, 0, 0, 1800.0, 0)
+    t.update(2.0, wire.from_other(rid, 7, 236))
+    (r,) = t.drain_traffic()
+    assert r.source == "remote_id" and r.ident == bytes(range(1, 21)).hex() and r.key.startswith("rid:")
+    assert (r.lat_deg, r.lon_deg) == (50.1, 8.5) and not r.from_local_system
+    assert [(a.value_m, a.datum) for a in r.altitudes] == [
+        (437.0, AltitudeDatum.WGS84_ELLIPSOID), (390.0, AltitudeDatum.PRESSURE), (60.0, AltitudeDatum.TAKEOFF)]
+    assert r.velocity_north_m_s == pytest.approx(-5.0) and r.velocity_up_m_s == -1.5
+
+
+def test_corrupt_traffic_is_dropped_and_counted(wire):
+    t = Telemetry()
+    bad = mavlink.MAVLink_adsb_vehicle_message(1, 2_000_000_000, 0, 0, 0, 0, 0, 0, b"", 0, 0, 0x1FF, 0)  # 200 deg
+    t.update(1.0, wire.from_other(bad, 1, 156))
+    rid = mavlink.MAVLink_open_drone_id_location_message(
+        0, 0, b"\x01" * 20, 2, 0, 0, 0, 501000000, 85000000, -1000.0, float("inf"), 0, -1000.0,
+        0, 0, 0, 0, 0.0, 0)
+    t.update(1.0, wire.from_other(rid, 1, 1))
+    assert t.drain_traffic() == [] and t.traffic_dropped == {"ADSB_VEHICLE": 1, "OPEN_DRONE_ID_LOCATION": 1}
 
 
 def test_message_interval_command__rate_to_microseconds():
@@ -107,4 +136,5 @@ def test_replay_of_arducopter_sitl_tlog(shared_captures):
     assert {"AUTO", "RTL"} <= modes
     assert s.reached_seq is not None and s.reached_seq >= 4
     assert len(t.traffic_latest) == 11
-    assert all(r.flags == 0x1FF for r in t.traffic_latest.values())
+    assert all(r.horizontal_velocity_valid and r.vertical_velocity_valid and r.simulated
+               for r in t.traffic_latest.values())

@@ -9,7 +9,7 @@ import pytest
 from gdgaco_mav.geo.frame import LocalFrame
 from gdgaco_mav.sim.adsb_feed import adsb_report, icao_for
 from gdgaco_mav.world.obstacles import MovingObstacle
-from gdgaco_mav.world.traffic import AdsbFlags, TrafficTable
+from gdgaco_mav.world.traffic import TrafficTable
 
 FRAME = LocalFrame(origin_lat_deg=50.1, origin_lon_deg=8.5)
 
@@ -19,7 +19,7 @@ def test_adsb_report__round_trips_through_the_table_within_quantisation(height):
     ob = MovingObstacle(id="a", x_m=1200.0, y_m=-800.0, z_m=350.0, vx_m_s=-7.5, vy_m_s=3.2, vz_m_s=1.1,
                         radius_m=12.0, height_m=height)
     rep = adsb_report(ob, 20.0, FRAME, icao_address=icao_for(3, None))
-    assert rep.icao_address == 0xF00003 and rep.has(AdsbFlags.VALID_ALTITUDE) == (height is None)
+    assert rep.icao_address == 0xF00003 and bool(rep.altitudes) == (height is None) and rep.simulated
     table = TrafficTable(FRAME)
     table.ingest(rep, 20.0)
     back = table.tracks(20.0)[0].to_obstacle(12.0)

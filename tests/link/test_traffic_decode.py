@@ -1,0 +1,103 @@
+"""ADSB_VEHICLE and OPEN_DRONE_ID_LOCATION → SI observations: units, flags, sentinels and datums."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from gdgaco_mav.errors import TrafficDecodeError
+from gdgaco_mav.link.traffic_decode import AdsbFlags, decode_adsb, decode_remote_id, own_icao_from_param
+from gdgaco_mav.world.traffic import AltitudeDatum
+
+ALL = 0x1FF
+
+
+def adsb_msg(*, flags=ALL, altitude_type=0, heading=9000, lat=-353632610, tslc=2, sys=1, comp=156):
+    m = mav.MAVLink_adsb_vehicle_message(
+        ICAO_address=0xABC123, lat=lat, lon=1491652300, altitude_type=altitude_type, altitude=50_000,
+        heading=heading, hor_velocity=2500, ver_velocity=-100, callsign=b"SIM01\x00\x00\x00\x00",
+        emitter_type=1, tslc=tslc, flags=flags, squawk=1200)
+    m._header = mav.MAVLink_header(m.id, srcSystem=sys, srcComponent=comp)
+    return m
+
+
+def rid_msg(*, id_or_mac=bytes(range(1, 21)), direction=18000, speed_h=300, speed_v=-50, lat=500000000,
+            lon=86000000, baro=-1000.0, geodetic=250.5, height_ref=1, height=30.0, sys=3, comp=1):
+    m = mav.MAVLink_open_drone_id_location_message(
+        target_system=0, target_component=0, id_or_mac=id_or_mac, status=2, direction=direction,
+        speed_horizontal=speed_h, speed_vertical=speed_v, latitude=lat, longitude=lon,
+        altitude_barometric=baro, altitude_geodetic=geodetic, height_reference=height_ref, height=height,
+        horizontal_accuracy=0, vertical_accuracy=0, barometer_accuracy=0, speed_accuracy=0,
+        timestamp=1234.5, timestamp_accuracy=0)
+    m._header = mav.MAVLink_header(m.id, srcSystem=sys, srcComponent=comp)
+    return m
+
+
+def test_adsb__si_units_and_the_altitude_datum_from_altitude_type():
+    o = decode_adsb(adsb_msg())
+    assert (o.ident, o.icao_address, o.key) == ("ABC123", 0xABC123, "adsb:ABC123")
+    assert (o.lat_deg, o.lon_deg) == (-35.363261, 149.16523)
+    assert [(a.value_m, a.datum) for a in o.altitudes] == [(50.0, AltitudeDatum.QNH)]
+    assert o.velocity_east_m_s == pytest.approx(25.0) and abs(o.velocity_north_m_s) < 1e-9
+    assert o.velocity_up_m_s == -1.0 and o.age_s == 2.0 and o.callsign == "SIM01"
+    assert (o.source_system, o.source_component, o.emitter_type, o.simulated) == (1, 156, 1, True)
+    assert decode_adsb(adsb_msg(altitude_type=1)).altitudes[0].datum is AltitudeDatum.AMSL
+
+
+@pytest.mark.parametrize("missing, check", [
+    (AdsbFlags.VALID_COORDS, lambda o: o.lat_deg is None and not o.has_position),
+    (AdsbFlags.VALID_ALTITUDE, lambda o: o.altitudes == ()),
+    (AdsbFlags.VALID_HEADING, lambda o: not o.horizontal_velocity_valid and o.velocity_east_m_s == 0.0),
+    (AdsbFlags.VALID_VELOCITY, lambda o: not o.horizontal_velocity_valid),
+    (AdsbFlags.VERTICAL_VELOCITY_VALID, lambda o: not o.vertical_velocity_valid and o.velocity_up_m_s == 0.0),
+    (AdsbFlags.VALID_CALLSIGN, lambda o: o.callsign == ""),
+])
+def test_adsb__each_validity_flag_is_honoured(missing, check):
+    assert check(decode_adsb(adsb_msg(flags=ALL & ~missing)))
+
+
+def test_adsb__values_no_sender_can_mean_are_typed_errors():
+    with pytest.raises(TrafficDecodeError, match="latitude 214"):
+        decode_adsb(adsb_msg(lat=2**31 - 1))
+    with pytest.raises(TrafficDecodeError, match="heading 600"):
+        decode_adsb(adsb_msg(heading=60000))
+    assert decode_adsb(adsb_msg(heading=60000, flags=ALL & ~AdsbFlags.VALID_HEADING)).horizontal_velocity_valid is False
+
+
+def test_remote_id__geodetic_is_ellipsoid_height_barometric_is_pressure_altitude():
+    o = decode_remote_id(rid_msg(baro=210.0))
+    assert o.key == "rid:" + bytes(range(1, 21)).hex() and not o.from_local_system
+    assert [(a.value_m, a.datum) for a in o.altitudes] == [
+        (250.5, AltitudeDatum.WGS84_ELLIPSOID), (210.0, AltitudeDatum.PRESSURE), (30.0, AltitudeDatum.GROUND)]
+    assert o.velocity_north_m_s == pytest.approx(-3.0) and o.velocity_up_m_s == -0.5
+    assert decode_remote_id(rid_msg(height_ref=0)).altitudes[-1].datum is AltitudeDatum.TAKEOFF
+
+
+def test_remote_id__unknown_sentinels_and_the_local_system():
+    o = decode_remote_id(rid_msg(direction=36100, speed_v=6300, geodetic=-1000.0, height=-1000.0, lat=0, lon=0))
+    assert not o.horizontal_velocity_valid and not o.vertical_velocity_valid and o.altitudes == ()
+    assert not o.has_position
+    own = decode_remote_id(rid_msg(id_or_mac=b"\x00" * 20, sys=1, comp=1))
+    assert own.from_local_system and own.ident == "local-1-1"
+
+
+@pytest.mark.parametrize("field, value", [("altitude_geodetic", math.inf), ("altitude_barometric", math.nan),
+                                          ("height", -math.inf)])
+def test_remote_id__non_finite_altitudes_are_typed_errors(field, value):
+    m = rid_msg()
+    setattr(m, field, value)
+    with pytest.raises(TrafficDecodeError, match=field):
+        decode_remote_id(m)
+
+
+def test_remote_id__direction_between_360_and_the_sentinel_is_an_error():
+    with pytest.raises(TrafficDecodeError, match="direction"):
+        decode_remote_id(rid_msg(direction=36050))
+
+
+@pytest.mark.parametrize("value, icao", [(0.0, None), (-1.0, None), (None, None), (11259375.0, 0xABCDEF),
+                                         (2.0 ** 24, None), (12.5, None), (math.nan, None)])
+def test_own_icao_from_the_adsb_icao_id_parameter(value, icao):
+    assert own_icao_from_param(value) == icao
