@@ -2,9 +2,11 @@
 
 Each sub-command lives in ``gdgaco_mav/commands/<name>.py`` and provides
 ``add_parser(subparsers)`` (argument definitions only, cheap to import) and
-``run(args) -> int``. This module turns every :class:`~gdgaco_mav.errors.GdgacoError`
-into one line on stderr and its exit code; an unexpected exception keeps its traceback
-because it is a bug.
+``run(args) -> int``. Whatever a command raises goes through
+:func:`gdgaco_mav.errors.user_message`: one line on stderr and the documented exit code (an
+unexpected exception is a bug: exit 1, with the traceback only under ``-v``). Library noise
+(Python warnings such as numpy's RuntimeWarning, GDAL's CPLE messages through rasterio's
+loggers) is logged at debug level, so a user sees one line per problem.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import sys
 from collections.abc import Sequence
 
 from gdgaco_mav import __version__
-from gdgaco_mav.errors import GdgacoError
+from gdgaco_mav.errors import user_message
 
 #: Sub-commands in the order ``--help`` lists them (module names under gdgaco_mav.commands).
 COMMANDS: tuple[str, ...] = ("terrain", "simulate", "plan", "upload", "download", "companion")
@@ -68,16 +70,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(args_list)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    _quiet_library_noise(args.verbose)
     try:
         return int(args._run(args) or 0)
-    except GdgacoError as exc:
-        print(f"gdgaco-mav {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print(f"gdgaco-mav {args.command}: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        return 141
+    except BaseException as exc:  # noqa: BLE001 - the one place errors become a line and a code
+        if isinstance(exc, SystemExit):
+            raise
+        line, code = user_message(exc, args.command)
+        if code == 1 and args.verbose:
+            logging.getLogger("gdgaco_mav").exception("traceback of the bug")
+        if line:
+            print(line, file=sys.stderr)
+        return code
+
+
+#: loggers of libraries that report through logging what our own error line already says
+_NOISY_LOGGERS = ("py.warnings", "rasterio", "rasterio._env", "rasterio._err", "rasterio._base",
+                  "rasterio._io", "numba", "matplotlib", "PIL")
+
+
+def _quiet_library_noise(verbose: int) -> None:
+    """Python warnings and GDAL messages go to logging, shown only with ``-v``."""
+    logging.captureWarnings(True)
+    for name in _NOISY_LOGGERS:
+        logging.getLogger(name).setLevel(logging.DEBUG if verbose else logging.ERROR)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,10 +1,21 @@
-"""Every error gdgaco-mav raises on purpose, under one root.
+"""Every error gdgaco-mav raises on purpose, under one root, and the one rule for exit codes.
 
 Each class also derives from the builtin exception that fits, so callers that
 only know Python's own hierarchy (``OSError``, ``ValueError``) still catch them.
-The CLI turns any :class:`GdgacoError` into one line on stderr and the class's
-``exit_code`` (2 for bad input, 3 for "no path", 4 for a failed link or
-transfer); anything else is a bug and keeps its traceback.
+:func:`user_message` is the one place that turns an exception into the single line a user
+sees and the process exit code; ``gdgaco_mav.cli.main`` uses it for every command:
+
+=====  ===========================================================================
+code   meaning (the same for every command)
+=====  ===========================================================================
+0      done
+1      a bug: an exception that is not a :class:`GdgacoError` (one line; ``-v`` shows the traceback)
+2      bad input: an argument, a file, a configuration, a request the planner refuses
+       (start equal to goal, start on an obstacle) -- nothing was attempted
+3      no path: the input is valid but no (safe) route exists or was found
+4      the link or a mission transfer failed (peer silent, refused, bad data from the vehicle)
+130    interrupted (Ctrl-C);  141  the output pipe was closed
+=====  ===========================================================================
 """
 
 from __future__ import annotations
@@ -97,3 +108,27 @@ class MissionTransferError(LinkError):
     def __init__(self, message: str, *, result: object) -> None:
         super().__init__(message)
         self.result = result
+
+
+#: exit code of an unexpected exception (a bug)
+EXIT_BUG = 1
+
+
+def user_message(exc: BaseException, command: str) -> tuple[str, int]:
+    """The one line (without newline) and the exit code for ``exc`` raised by ``command``.
+
+    ``""`` as the line means print nothing (a closed output pipe).
+    """
+    prefix = f"gdgaco-mav {command}"
+    if isinstance(exc, GdgacoError):
+        text = " ".join(str(exc).split()) or type(exc).__name__  # one line, whatever the message held
+        return f"{prefix}: error: {text}", exc.exit_code
+    if isinstance(exc, KeyboardInterrupt):
+        return f"{prefix}: interrupted", 130
+    if isinstance(exc, BrokenPipeError):
+        return "", 141
+    if isinstance(exc, MemoryError):
+        return f"{prefix}: error: out of memory (a size in the input or the configuration is too large)", 2
+    text = " ".join(str(exc).split())[:200]
+    return (f"{prefix}: internal error: {type(exc).__name__}{': ' + text if text else ''} "
+            f"(a bug: please report it; -v shows the traceback)"), EXIT_BUG

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
-
 from gdgaco_mav.commands._linkargs import ProgressLine, add_link_arguments, open_link
 
 _EXTENSIONS = (".plan", ".waypoints", ".txt")
@@ -44,15 +42,13 @@ def _home(link, items, autopilot: str, timeout_s: float) -> tuple[float, float, 
 
 def run(args: argparse.Namespace) -> int:
     from gdgaco_mav.errors import UsageError
+    from gdgaco_mav.fileio import check_output_path
     from gdgaco_mav.link.client import MissionClient
     from gdgaco_mav.mission.files import write_mission
     from gdgaco_mav.mission.mission import Mission
 
-    out = Path(args.out)
-    if out.suffix.lower() not in _EXTENSIONS:
-        raise UsageError(f"--out {args.out}: expected a .plan, .waypoints or .txt file name")
-    if not out.parent.is_dir():
-        raise UsageError(f"--out {args.out}: directory {out.parent} does not exist")
+    # a name that cannot be written fails now, not after the whole transfer
+    out = check_output_path(args.out, error=UsageError, what="--out", suffixes=_EXTENSIONS)
     link, cfg = open_link(args)
     with link:
         state = link.telemetry.state

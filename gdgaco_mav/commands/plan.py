@@ -12,7 +12,6 @@ import argparse
 import json
 import logging
 import math
-import os
 import sys
 import threading
 import time
@@ -83,19 +82,9 @@ class _Progress:
 
 def _check_output(option: str, path: str, suffixes: tuple[str, ...] | None = None) -> Path:
     from gdgaco_mav.errors import UsageError
+    from gdgaco_mav.fileio import check_output_path
 
-    out = Path(path)
-    if suffixes is not None and out.suffix.lower() not in suffixes:
-        raise UsageError(f"{option} {path}: unknown extension {out.suffix or '(none)'!r} "
-                         f"(expected {', '.join(suffixes)})")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise UsageError(f"{option} {path}: directory {parent} does not exist")
-    if out.is_dir():
-        raise UsageError(f"{option} {path}: is a directory")
-    if not os.access(parent, os.W_OK):
-        raise UsageError(f"{option} {path}: directory {parent} is not writable")
-    return out
+    return check_output_path(path, error=UsageError, what=option, suffixes=suffixes)
 
 
 def _write_json_atomic(path: Path, doc: dict) -> None:
@@ -166,8 +155,8 @@ def run(args: argparse.Namespace) -> int:
         raise NoPathError(f"no safe route: the planned path fails between its cells: {route.problems[0]}"
                           f"{f' (and {len(route.problems) - 1} more)' if len(route.problems) > 1 else ''}",
                           reason="route_conflict")
-    for problem in route.problems:
-        log.warning("%s", problem)
+    for warning in route.problems:  # (not `problem`: that name is the planning problem, drawn below)
+        log.warning("%s", warning)
 
     from gdgaco_mav.mission.build import altitude_in_frame, build_mission, wire_alt_m
     from gdgaco_mav.mission.files import write_mission
@@ -221,14 +210,17 @@ def run(args: argparse.Namespace) -> int:
         "obstacles": len(obstacles),
         "mission": str(out),
     }
-    write_mission(out, mission)
-    if report_path is not None:
-        _write_json_atomic(report_path, report)
-    if plot_path is not None:
-        progress.run("drawing", plot_plan, plot_path, terrain=terrain, problem=problem, result=result, route=route,
-                     profile=profile, obstacles=obstacles, start_xy=start_xy, goal_xy=goal_xy,
-                     title=f"{profile.name} · {args.planner} seed {args.seed} · {route.n_waypoints} waypoints · "
-                           f"{route.length_m / 1000:.2f} km · {route.energy_j / 1000:.1f} kJ")
+    from gdgaco_mav.fileio import staged_outputs
+
+    with staged_outputs():  # mission, report and picture appear together or not at all
+        write_mission(out, mission)
+        if report_path is not None:
+            _write_json_atomic(report_path, report)
+        if plot_path is not None:
+            progress.run("drawing", plot_plan, plot_path, terrain=terrain, problem=problem, result=result,
+                         route=route, profile=profile, obstacles=obstacles, start_xy=start_xy, goal_xy=goal_xy,
+                         title=f"{profile.name} · {args.planner} seed {args.seed} · {route.n_waypoints} "
+                               f"waypoints · {route.length_m / 1000:.2f} km · {route.energy_j / 1000:.1f} kJ")
     if not args.quiet:
         extra = "".join(f", {k} {v}" for k, v in (("report", report_path), ("plot", plot_path)) if v is not None)
         print(f"wrote {out}: {len(mission.items)} items, {route.n_waypoints} waypoints, "
