@@ -9,13 +9,16 @@ from gdgaco_mav.config import PlannerParams
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.plan.astar import plan_astar
 from gdgaco_mav.plan.gdgaco import plan_gdgaco
+from gdgaco_mav.plan.maco import plan_maco
+from gdgaco_mav.plan.metaheuristics import METAHEURISTICS, plan_metaheuristic
 from gdgaco_mav.plan.problem import Problem
 from gdgaco_mav.plan.result import PlanResult, PlanStatus, empty_result
 
-PLANNERS = ("gdgaco", "astar")
+PLANNERS = ("gdgaco", "astar", "maco") + METAHEURISTICS  #: the paper's baselines: docs/experiments.md
 
 
-def plan(problem: Problem, *, planner: Literal["gdgaco", "astar"] = "gdgaco", params: PlannerParams | None = None,
+def plan(problem: Problem, *, planner: Literal["gdgaco", "astar", "maco", "mga", "fa", "gwo"] = "gdgaco",
+         params: PlannerParams | None = None,
          seed: int = 0, warm_start: PlanResult | None = None, time_budget_s: float | None = None) -> PlanResult:
     """Plan a path on ``problem``; always terminates and returns a :class:`PlanResult`.
 
@@ -49,5 +52,11 @@ def plan(problem: Problem, *, planner: Literal["gdgaco", "astar"] = "gdgaco", pa
         return fail(PlanStatus.NO_PATH, "goal_not_traversable")
     if planner == "astar":
         return plan_astar(problem, seed=seed, t_start=t_start)
+    if planner == "maco":
+        return plan_maco(problem, params=params, seed=seed, warm_start=warm_start, time_budget_s=budget,
+                         t_start=t_start)
+    if planner in METAHEURISTICS:
+        return plan_metaheuristic(problem, algorithm=planner, params=params, seed=seed, time_budget_s=budget,
+                                  t_start=t_start)
     return plan_gdgaco(problem, params=params, seed=seed, warm_start=warm_start, time_budget_s=budget,
                        t_start=t_start)
