@@ -74,6 +74,10 @@ class VehicleParams:
     clearance_m: float  #: extra safety margin kept from every obstacle
     min_slope_deg: float  #: lower edge of the slope band (§3.3.1 "surpassing")
     max_slope_deg: float  #: upper edge of the slope band; outside it is "searching" (obstacle)
+    #: roll limit of a ground vehicle: steepest slope across an edge's direction it may drive
+    max_cross_slope_deg: float = 90.0
+    #: filled DEM voids under a ground vehicle: "unknown" (not driven on) or "trust" (the fill)
+    void_policy: Literal["unknown", "trust"] = "unknown"
 
     def __post_init__(self) -> None:
         _check(self.kind in ("ground", "air"), "kind: expected 'ground' or 'air'")
@@ -83,6 +87,8 @@ class VehicleParams:
         _check(self.radius_m >= 0 and self.clearance_m >= 0, "radius_m/clearance_m: must be >= 0")
         _check(0 <= self.min_slope_deg < self.max_slope_deg <= 90,
                "min_slope_deg/max_slope_deg: need 0 <= min < max <= 90")
+        _check(0 < self.max_cross_slope_deg <= 90, "max_cross_slope_deg: must be in (0, 90]")
+        _check(self.void_policy in ("unknown", "trust"), "void_policy: expected 'unknown' or 'trust'")
 
 
 @dataclass(**_VALUE)
@@ -97,6 +103,10 @@ class AirParams:
     descent_rate_m_s: float
     hover_speed_m_s: float
     end_action: Literal["land", "rtl"]
+    #: cross-track error: the terrain within this distance of the track counts as under it
+    lateral_margin_m: float = 0.0
+    #: extra clearance kept over filled DEM voids (a void is a guess, often a peak or a gorge)
+    void_extra_clearance_m: float = 0.0
 
     def __post_init__(self) -> None:
         _check(0 < self.min_agl_m <= self.cruise_agl_m <= self.max_agl_m,
@@ -104,6 +114,23 @@ class AirParams:
         _check(self.layers >= 1, "layers: must be >= 1")
         _check(self.climb_rate_m_s > 0 and self.descent_rate_m_s > 0, "climb/descent rates must be > 0")
         _check(self.end_action in ("land", "rtl"), "end_action: expected 'land' or 'rtl'")
+        _check(self.lateral_margin_m >= 0 and self.void_extra_clearance_m >= 0,
+               "lateral_margin_m/void_extra_clearance_m: must be >= 0")
+
+
+@dataclass(**_VALUE)
+class BatteryParams:
+    """What the battery can give a mission (``gdgaco_mav.energy.feasibility``)."""
+
+    usable_energy_wh: float  #: energy from full to the cut-off voltage, watt-hours
+    reserve_fraction: float = 0.2  #: share of the usable energy kept back (landing, wind, ageing)
+    #: a mission needing more than usable minus reserve: "refuse" it (exit 3) or "warn" and write it
+    on_exceed: Literal["refuse", "warn"] = "refuse"
+
+    def __post_init__(self) -> None:
+        _check(self.usable_energy_wh > 0, "usable_energy_wh: must be > 0")
+        _check(0 <= self.reserve_fraction < 1, "reserve_fraction: must be in [0, 1)")
+        _check(self.on_exceed in ("refuse", "warn"), "on_exceed: expected 'refuse' or 'warn'")
 
 
 @dataclass(**_VALUE)
@@ -147,6 +174,7 @@ class VehicleProfile:
     ground_energy: GroundEnergyParams | None = None
     multirotor_energy: MultirotorEnergyParams | None = None
     air: AirParams | None = None
+    battery: BatteryParams | None = None  #: none: energy is reported, never checked
     source: str = ""  #: the file it was read from
 
     def __post_init__(self) -> None:

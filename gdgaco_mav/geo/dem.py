@@ -53,7 +53,8 @@ from rasterio.enums import Resampling
 
 from gdgaco_mav.errors import AllVoidError, TerrainBoundsError, TerrainFileError, UsageError
 from gdgaco_mav.geo.frame import LocalFrame
-from gdgaco_mav.geo.terrain import Terrain
+from gdgaco_mav.geo.source import SourceRaster
+from gdgaco_mav.geo.terrain import PLAUSIBLE_MAX_M, PLAUSIBLE_MIN_M, Terrain, implausible
 
 log = logging.getLogger(__name__)
 
@@ -483,6 +484,7 @@ def _read_group(g: _Group, row0: int, row1: int, col0: int, col1: int
                 bad |= data == np.float32(src.nodata)
         else:
             bad = data == np.float32(src.nodata) if src.nodata is not None else np.zeros(data.shape, bool)
+        _check_plausible(src.path, data, bad)
         if data.shape == (h, w) and not covered_any:
             # this file covers the whole window and nothing was pasted yet: use its buffer as is
             data[bad] = 0.0
@@ -506,6 +508,17 @@ def _read_group(g: _Group, row0: int, row1: int, col0: int, col1: int
         voids = np.zeros((h, w), dtype=bool)
     transform = g.transform @ Affine.translation(col0, row0)
     return heights, voids, transform
+
+
+def _check_plausible(path: str, data: np.ndarray, bad: np.ndarray) -> None:
+    """Heights that are not voids must be plausible terrain (see ``PLAUSIBLE_MIN_M``/``_MAX_M``):
+    random bytes, feet, or a 1e30 fill value would otherwise enter every figure downstream."""
+    wrong = implausible(data) & ~bad
+    if wrong.any():
+        r, c = np.argwhere(wrong)[0]
+        raise TerrainFileError(
+            f"{path}: {int(wrong.sum())} heights outside the plausible {PLAUSIBLE_MIN_M:g}..{PLAUSIBLE_MAX_M:g} m "
+            f"(e.g. {float(data[r, c]):g} m; not a DEM in metres, or a nodata value the file does not declare)")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -667,6 +680,10 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
         elev = np.full((ny, nx), np.nan, dtype=np.float32)
         vmask = np.zeros((ny, nx), dtype=bool)
         any_valid = False
+        source = None
+        if len(groups) > 1:
+            log.warning("the DEM files lie on %d different pixel grids: terrain checks use the planning grid, "
+                        "not the source rasters", len(groups))
         for g in groups:
             got = _read_group_window(g, frame, dst_transform, ny, nx)
             if got is None:
@@ -684,6 +701,8 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
             rasterio.warp.reproject(filled, part, src_transform=src_transform, src_crs=src_crs,
                                     src_nodata=np.nan, dst_transform=dst_transform, dst_crs=dst_crs,
                                     dst_nodata=np.nan, resampling=Resampling.bilinear, warp_mem_limit=_WARP_MEM_MB)
+            if len(groups) == 1:
+                source = _source_raster(g, frame, filled, voids, src_transform)
             del filled
             if voids.any():
                 vpart = np.zeros((ny, nx), dtype=np.uint8)
@@ -722,4 +741,27 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
         log.info("filled %d void cells by interpolation", nvoid)
     return Terrain(elevation_m=elev, resolution_m=res, x_min_m=x_min, y_max_m=y_max, frame=frame,
                    voids_filled=nvoid, sources=tuple(s.path for s in sources),
-                   void_mask=vmask if nvoid else None)
+                   void_mask=vmask if nvoid else None, source=source)
+
+
+def _source_raster(g: _Group, frame: LocalFrame, filled: np.ndarray, voids: np.ndarray, transform: Affine
+                   ) -> SourceRaster:
+    """The filled source window as a :class:`SourceRaster` (pixels outside every file, in a
+    gap between tiles, take the nearest covered height: they never lie under the grid)."""
+    heights = filled
+    if np.isnan(heights).any():
+        from scipy import ndimage
+
+        gap = np.isnan(heights)
+        idx = ndimage.distance_transform_edt(gap, return_distances=False, return_indices=True)
+        heights = heights[tuple(idx)]
+    if g.crs.is_geographic:
+        lat, lon = frame.origin_lat_deg, frame.origin_lon_deg
+        _, _, px = _GEOD.inv(lon - g.res_x / 2, lat, lon + g.res_x / 2, lat)
+        py = _native_resolution_m(g, frame)
+    else:
+        factor = g.crs.axis_info[0].unit_conversion_factor if g.crs.axis_info else 1.0
+        px, py = g.res_x * factor, g.res_y * factor
+    names = ", ".join(os.path.basename(s.path) for s in g.sources)
+    return SourceRaster(heights_m=np.ascontiguousarray(heights, dtype=np.float32), void_mask=voids.copy(),
+                        transform=transform, crs=g.crs, label=names, pixel_size_m=(float(px), float(py)))

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -89,3 +90,54 @@ def traversable_mask(terrain_or_slope: Terrain | np.ndarray, vehicle) -> np.ndar
     lo, hi = _band(vehicle)
     s = slope_deg(terrain_or_slope) if isinstance(terrain_or_slope, Terrain) else np.asarray(terrain_or_slope)
     return (s >= lo) & (s <= hi)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GroundLeg:
+    """What a rover meets driving straight from p to q over the source raster."""
+
+    grade_max_deg: float  #: steepest grade between consecutive samples (eq. 4 at the source spacing)
+    grade_end_deg: float  #: eq. 4 between the end points, magnitude
+    cross_max_deg: float  #: steepest slope across the direction of travel (roll)
+    void: bool  #: a sample's bilinear support holds a filled void
+
+    def within(self, vehicle, *, use_void: bool | None = None) -> bool:
+        """The §3.3.1 band on the grade, the roll limit, and (``void_policy = "unknown"``) no void."""
+        v = getattr(vehicle, "vehicle", vehicle)
+        lo, hi = _band(v)
+        voids_block = (v.void_policy == "unknown") if use_void is None else use_void
+        return (self.grade_max_deg <= hi + 1e-7 and lo - 1e-7 <= self.grade_end_deg <= hi + 1e-7
+                and self.cross_max_deg <= float(v.max_cross_slope_deg) + 1e-7 and not (voids_block and self.void))
+
+
+def ground_leg(surface, p_xy, q_xy, *, step_m: float | None = None) -> GroundLeg:
+    """Sample the straight leg p→q on ``surface`` (a :class:`~gdgaco_mav.geo.source.SourceSurface`)
+    every ``step_m`` (default a quarter source pixel): grade between samples, eq. 4 end to end,
+    cross slope from the bilinear surface's gradient, voids. The planner's ground kernel
+    (``plan._build_kernels.ground_terrain_ok``) computes the same for each graph edge."""
+    from gdgaco_mav.geo.source import bilinear, bilinear_grad, touches
+
+    step = surface.step_m if step_m is None else float(step_m)
+    horizontal = float(math.hypot(q_xy[0] - p_xy[0], q_xy[1] - p_xy[1]))
+    if horizontal <= 0:
+        return GroundLeg(grade_max_deg=0.0, grade_end_deg=0.0, cross_max_deg=0.0,
+                         void=bool(surface.void_at(p_xy[0], p_xy[1])))
+    n = max(2, int(math.ceil(horizontal / step - 1e-9)) + 1)
+    s = np.linspace(0.0, 1.0, n)
+    x = p_xy[0] + (q_xy[0] - p_xy[0]) * s
+    y = p_xy[1] + (q_xy[1] - p_xy[1]) * s
+    u, v = surface.uv(x, y)
+    z = surface.raster.heights_m
+    h = bilinear(z, u, v)
+    ds = horizontal / (n - 1)
+    grade = float(np.max(np.abs(np.diff(h)))) / ds
+    gu, gv = bilinear_grad(z, u, v)
+    jac = surface.jacobian(p_xy[0], p_xy[1])
+    gx = gu * jac[0] + gv * jac[2]
+    gy = gu * jac[1] + gv * jac[3]
+    ex, ey = (q_xy[0] - p_xy[0]) / horizontal, (q_xy[1] - p_xy[1]) / horizontal
+    cross = float(np.max(np.abs(gx * -ey + gy * ex)))
+    return GroundLeg(grade_max_deg=math.degrees(math.atan(grade)),
+                     grade_end_deg=math.degrees(math.atan(abs(h[-1] - h[0]) / horizontal)),
+                     cross_max_deg=math.degrees(math.atan(cross)),
+                     void=bool(np.any(touches(surface.raster.void_mask, u, v))))

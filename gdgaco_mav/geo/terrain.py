@@ -12,14 +12,29 @@ Conventions (used by every layer; do not reinvent them):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gdgaco_mav.errors import TerrainBoundsError
 from gdgaco_mav.geo.frame import LocalFrame
 
+if TYPE_CHECKING:
+    from gdgaco_mav.geo.source import SourceRaster
 
-@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+#: heights outside this range (m AMSL) are not terrain: the Dead Sea shore is at -430 m, Everest
+#: 8849 m; a DEM holding others is corrupt, in feet, or not a DEM
+PLAUSIBLE_MIN_M = -500.0
+PLAUSIBLE_MAX_M = 9000.0
+
+
+def implausible(heights: np.ndarray) -> np.ndarray:
+    """True where a (finite or not) height lies outside [PLAUSIBLE_MIN_M, PLAUSIBLE_MAX_M]."""
+    h = np.asarray(heights)
+    return ~((h >= PLAUSIBLE_MIN_M) & (h <= PLAUSIBLE_MAX_M))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False, weakref_slot=True)
 class Terrain:
     """A heightmap on the local metric grid of ``frame``."""
 
@@ -32,6 +47,9 @@ class Terrain:
     sources: tuple[str, ...] = ()
     #: heights that were voids before filling, same shape (``None`` when there were none)
     void_mask: np.ndarray | None = field(default=None, repr=False)
+    #: the file's own pixels under the grid (``None``: built from an array, the grid is its own source);
+    #: every terrain check that guards a vehicle is made on it (:mod:`gdgaco_mav.geo.source`)
+    source: "SourceRaster | None" = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         elev = self.elevation_m
@@ -39,6 +57,11 @@ class Terrain:
             raise ValueError(f"elevation_m must be a non-empty 2-D array, got shape {elev.shape}")
         if not np.isfinite(elev).all():
             raise ValueError("elevation_m holds NaN or infinite values")
+        bad = implausible(elev)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            raise ValueError(f"elevation_m holds {int(bad.sum())} heights outside the plausible "
+                             f"{PLAUSIBLE_MIN_M:g}..{PLAUSIBLE_MAX_M:g} m (first {float(elev[r, c]):g} m at row {r}, col {c})")
         if not self.resolution_m > 0:
             raise ValueError(f"resolution_m must be > 0, got {self.resolution_m!r}")
 
@@ -127,4 +150,5 @@ class Terrain:
         return Terrain(
             elevation_m=self.elevation_m[row0:row1, col0:col1], resolution_m=res,
             x_min_m=self.x_min_m + col0 * res, y_max_m=self.y_max_m - row0 * res, frame=self.frame,
-            voids_filled=int(vm.sum()) if vm is not None else 0, sources=self.sources, void_mask=vm)
+            voids_filled=int(vm.sum()) if vm is not None else 0, sources=self.sources, void_mask=vm,
+            source=self.source)

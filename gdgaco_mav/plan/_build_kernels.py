@@ -1,11 +1,22 @@
 """Numba kernels that build the planner's graph (arrays and scalars only).
 
-Nodes are ``(row * nx + col) * L + layer``; ``dirs[d] = (dr, dc, dl)``. :func:`edge_geometry`
-fills ``nbr[i, d]`` (neighbour id, or -1 when off the grid, not traversable at either end, or —
-in the air — when a diagonal's midpoint passes below ``min_agl_m`` over the mean height of its
-2×2 cells) and the rise and surface length of every edge (eq. 3/4) in direction-major arrays
-(so that the energy model can be applied to one contiguous direction at a time);
-:func:`edge_cost` combines length and energy into the edge objective, row by row.
+Nodes are ``(row * nx + col) * L + layer``; ``dirs[d] = (dr, dc, dl)``.
+
+* :func:`air_terrain_ok` / :func:`ground_terrain_ok` judge every edge against the **source
+  raster** (``gdgaco_mav.geo.source``): the straight line between two cell centres is sampled in
+  source pixel coordinates ``(u, v)`` every ``step_px`` pixels. Air: the line's altitude minus
+  ``max(bilinear, nearest)`` of the guard raster is at least ``min_agl_m`` at every sample.
+  Ground: the grade between consecutive samples (eq. 4 at the source's spacing) and the slope
+  across the edge (the bilinear surface's gradient, perpendicular to the edge) stay inside the
+  vehicle's limits, eq. 4 between the end points is inside the band, and (optionally) no sample
+  touches a filled void.
+* :func:`edge_geometry` fills ``nbr[i, d]`` (neighbour id, or -1 when off the grid, not
+  traversable at either end, or refused by the terrain check) and the rise and surface length
+  of every edge (eq. 3/4) in direction-major arrays (so that the energy model can be applied to
+  one contiguous direction at a time);
+* :func:`edge_cost` combines length and energy into the edge objective, row by row.
+
+``tests/plan/test_problem.py`` compares each kernel with a slow numpy reference.
 """
 
 from __future__ import annotations
@@ -17,7 +28,182 @@ from numba import njit
 
 
 @njit(cache=True)
-def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, check_diag, min_agl_m,
+def _bilinear(z, u, v):
+    rows, cols = z.shape
+    uc = min(max(u, 0.0), cols - 1.0)
+    vc = min(max(v, 0.0), rows - 1.0)
+    c0 = min(int(math.floor(uc)), max(cols - 2, 0))
+    r0 = min(int(math.floor(vc)), max(rows - 2, 0))
+    c1 = min(c0 + 1, cols - 1)
+    r1 = min(r0 + 1, rows - 1)
+    tc = uc - c0
+    tr = vc - r0
+    top = z[r0, c0] * (1.0 - tc) + z[r0, c1] * tc
+    bot = z[r1, c0] * (1.0 - tc) + z[r1, c1] * tc
+    return top * (1.0 - tr) + bot * tr
+
+
+@njit(cache=True)
+def _upper(z, u, v, tie):
+    """max(bilinear, nearest pixel), as ``gdgaco_mav.geo.source.upper`` (``tie``: NEAREST_TIE_PX)."""
+    rows, cols = z.shape
+    b = _bilinear(z, u, v)
+    ca = min(max(int(math.floor(u + 0.5 - tie)), 0), cols - 1)
+    cb = min(max(int(math.floor(u + 0.5 + tie)), 0), cols - 1)
+    ra = min(max(int(math.floor(v + 0.5 - tie)), 0), rows - 1)
+    rb = min(max(int(math.floor(v + 0.5 + tie)), 0), rows - 1)
+    nn = max(max(z[ra, ca], z[ra, cb]), max(z[rb, ca], z[rb, cb]))
+    return b if b > nn else nn
+
+
+@njit(cache=True)
+def _touches(mask, u, v):
+    rows, cols = mask.shape
+    uc = min(max(u, 0.0), cols - 1.0)
+    vc = min(max(v, 0.0), rows - 1.0)
+    c0 = min(int(math.floor(uc)), max(cols - 2, 0))
+    r0 = min(int(math.floor(vc)), max(rows - 2, 0))
+    c1 = min(c0 + 1, cols - 1)
+    r1 = min(r0 + 1, rows - 1)
+    return mask[r0, c0] or mask[r0, c1] or mask[r1, c0] or mask[r1, c1]
+
+
+@njit(cache=True)
+def _bilinear_grad(z, u, v):
+    """(dh/du, dh/dv) of the bilinear surface at (u, v) (one-sided on pixel lines)."""
+    rows, cols = z.shape
+    uc = min(max(u, 0.0), cols - 1.0)
+    vc = min(max(v, 0.0), rows - 1.0)
+    c0 = min(int(math.floor(uc)), max(cols - 2, 0))
+    r0 = min(int(math.floor(vc)), max(rows - 2, 0))
+    c1 = min(c0 + 1, cols - 1)
+    r1 = min(r0 + 1, rows - 1)
+    tc = uc - c0
+    tr = vc - r0
+    dhdu = (z[r0, c1] - z[r0, c0]) * (1.0 - tr) + (z[r1, c1] - z[r1, c0]) * tr
+    dhdv = (z[r1, c0] - z[r0, c0]) * (1.0 - tc) + (z[r1, c1] - z[r0, c1]) * tc
+    if c1 == c0:
+        dhdu = 0.0
+    if r1 == r0:
+        dhdv = 0.0
+    return dhdu, dhdv
+
+
+@njit(cache=True)
+def _n_samples(du, dv, step_px):
+    span = max(abs(du), abs(dv))
+    return max(2, int(math.ceil(span / step_px - 1e-9)) + 1)
+
+
+@njit(cache=True)
+def air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs, step_px, tie_px, min_agl_m, ok):
+    """``ok[i, d]``: the straight edge i→j keeps ``min_agl_m`` above the guard surface at every
+    sample (``uu``/``vv``: (ny*nx,) pixel coordinates of the cell centres)."""
+    n_dirs = dirs.shape[0]
+    buf = np.empty(64, dtype=np.float64)
+    for cell in range(ny * nx):
+        r = cell // nx
+        c = cell - r * nx
+        for d in range(n_dirs):
+            dr = dirs[d, 0]
+            dc = dirs[d, 1]
+            dl = dirs[d, 2]
+            r2 = r + dr
+            c2 = c + dc
+            if r2 < 0 or r2 >= ny or c2 < 0 or c2 >= nx:
+                for layer in range(n_layers):
+                    ok[cell * n_layers + layer, d] = False
+                continue
+            cell2 = r2 * nx + c2
+            u0 = uu[cell]
+            v0 = vv[cell]
+            du = uu[cell2] - u0
+            dv = vv[cell2] - v0
+            ns = _n_samples(du, dv, step_px)
+            if ns > buf.shape[0]:
+                buf = np.empty(2 * ns, dtype=np.float64)
+            for k in range(ns):
+                s = k / (ns - 1.0)
+                buf[k] = _upper(guard, u0 + du * s, v0 + dv * s, tie_px)
+            for layer in range(n_layers):
+                i = cell * n_layers + layer
+                l2 = layer + dl
+                if l2 < 0 or l2 >= n_layers:
+                    ok[i, d] = False
+                    continue
+                zi = node_z[i]
+                zj = node_z[cell2 * n_layers + l2]
+                good = True
+                for k in range(ns):
+                    s = k / (ns - 1.0)
+                    if zi + (zj - zi) * s - buf[k] < min_agl_m - 1e-6:
+                        good = False
+                        break
+                ok[i, d] = good
+
+
+@njit(cache=True)
+def ground_terrain_ok(height, void, use_void, uu, vv, jac, ny, nx, dirs, res, step_px,
+                      tan_min, tan_max, tan_cross, ok):
+    """``ok[cell, d]``: the rover meets grades within [.., tan_max] between samples, eq. 4 between
+    the end points within [tan_min, tan_max], cross slope at most ``tan_cross`` and (``use_void``)
+    no filled void. ``jac``: (ny*nx, 4) du/dx, du/dy, dv/dx, dv/dy per cell (pixels per metre)."""
+    n_dirs = dirs.shape[0]
+    for cell in range(ny * nx):
+        r = cell // nx
+        c = cell - r * nx
+        for d in range(n_dirs):
+            dr = dirs[d, 0]
+            dc = dirs[d, 1]
+            r2 = r + dr
+            c2 = c + dc
+            if r2 < 0 or r2 >= ny or c2 < 0 or c2 >= nx:
+                ok[cell, d] = False
+                continue
+            cell2 = r2 * nx + c2
+            planar = res * math.sqrt(dr * dr + dc * dc)
+            u0 = uu[cell]
+            v0 = vv[cell]
+            du = uu[cell2] - u0
+            dv = vv[cell2] - v0
+            ns = _n_samples(du, dv, step_px)
+            ds = planar / (ns - 1.0)
+            # unit normal to the edge in local metres (x east, y north; rows run south)
+            ex = dc * res / planar
+            ey = -dr * res / planar
+            nxm = -ey
+            nym = ex
+            good = True
+            h_prev = 0.0
+            h_first = 0.0
+            for k in range(ns):
+                s = k / (ns - 1.0)
+                u = u0 + du * s
+                v = v0 + dv * s
+                h = _bilinear(height, u, v)
+                if k == 0:
+                    h_first = h
+                elif abs(h - h_prev) > tan_max * ds + 1e-9:
+                    good = False
+                    break
+                h_prev = h
+                if use_void and _touches(void, u, v):
+                    good = False
+                    break
+                gu, gv = _bilinear_grad(height, u, v)
+                gx = gu * jac[cell, 0] + gv * jac[cell, 2]
+                gy = gu * jac[cell, 1] + gv * jac[cell, 3]
+                if abs(gx * nxm + gy * nym) > tan_cross + 1e-9:
+                    good = False
+                    break
+            if good:
+                g4 = abs(h_prev - h_first) / planar
+                good = g4 >= tan_min - 1e-9 and g4 <= tan_max + 1e-9
+            ok[cell, d] = good
+
+
+@njit(cache=True)
+def edge_geometry(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs, res,
                   nbr, dz_t, length_t, first):
     """Nodes ``first .. first + dz_t.shape[1] - 1``; ``dz_t[d, i - first]``, ``length_t[d, i - first]``."""
     n_dirs = dirs.shape[0]
@@ -40,15 +226,9 @@ def edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs, res, che
                 nbr[i, d] = -1
                 continue
             j = (r2 * nx + c2) * n_layers + l2
-            if not (traversable[i] and traversable[j]):
+            if not (traversable[i] and traversable[j] and terrain_ok[i, d]):
                 nbr[i, d] = -1
                 continue
-            if check_diag and dr != 0 and dc != 0:
-                h4 = 0.25 * (z_cells[r * nx + c] + z_cells[r2 * nx + c2] + z_cells[r * nx + c2]
-                             + z_cells[r2 * nx + c])
-                if 0.5 * (node_z[i] + node_z[j]) - h4 < min_agl_m - 1e-9:
-                    nbr[i, d] = -1
-                    continue
             nbr[i, d] = j
             h = node_z[j] - node_z[i]
             dz_t[d, o] = h

@@ -1,16 +1,24 @@
 """The planning problem: the graph, its costs, the start, the goal and the obstacles.
 
-Ground (``profile.vehicle.kind == "ground"``): one node per terrain cell, 8-connected. An edge
-i→j has the surface length of eq. 3/16/24 ``d_ij = sqrt(pd² + (z_j − z_i)²)``, the grade
-``atan(eq. 4)`` and the energy of the ground power model (eq. 5–9) at cruise speed. A cell is
-not traversable outside the slope band of §3.3.1 (:func:`gdgaco_mav.geo.slope.traversable_mask`)
-or within ``radius + clearance`` of a static obstacle.
+Every terrain check is made on the **source raster** (:mod:`gdgaco_mav.geo.source`), not on the
+resampled grid: each edge is sampled every quarter source pixel between its cell centres.
 
-Air: ``layers`` altitude layers per cell at heights above ground evenly spaced from
-``air.min_agl_m`` to ``air.max_agl_m`` (terrain following), 26-connected. A diagonal edge is
-removed when its midpoint passes below ``min_agl_m`` over the bilinear terrain of its 2×2 cells;
-a node is blocked within ``radius + clearance`` of a static obstacle (rasterised directly with
-``static_signed_distance`` on the node centres).
+Ground (``profile.vehicle.kind == "ground"``): one node per terrain cell, 8-connected, at the
+bilinear source height of the cell centre. An edge i→j has the surface length of eq. 3/16/24
+``d_ij = sqrt(pd² + (z_j − z_i)²)``, the grade ``atan(eq. 4)`` and the energy of the ground power
+model (eq. 5–9) at cruise speed. It exists when the rover meets it inside the slope band of §3.3.1
+(the grade between consecutive samples at most ``max_slope_deg``, eq. 4 end to end inside the
+band), the slope across it at most ``max_cross_slope_deg``, and (``void_policy = "unknown"``) no
+filled void under it — so a rover on a steep cell can leave it along any edge within the band. A
+cell is blocked within ``radius + clearance`` of a static obstacle, and counts as not traversable
+when no edge leaves it.
+
+Air: ``layers`` altitude layers per cell at heights above the **guard surface** (source heights,
++``void_extra_clearance_m`` over filled voids, dilated by ``lateral_margin_m``; ``max(bilinear,
+nearest pixel)`` at the cell centre) evenly spaced from ``air.min_agl_m`` to ``air.max_agl_m``
+(terrain following), 26-connected. An edge exists when the straight line keeps ``min_agl_m`` above
+the guard surface at every sample; a node is blocked within ``radius + clearance`` of a static
+obstacle (rasterised directly with ``static_signed_distance`` on the node centres).
 
 Edge cost (the objective of eq. 13, made additive along the path, see ``docs/algorithm.md``)::
 
@@ -34,8 +42,9 @@ import numpy as np
 from gdgaco_mav.config import PlannerParams, VehicleProfile
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
-from gdgaco_mav.geo.slope import traversable_mask
-from gdgaco_mav.geo.terrain import Terrain
+from gdgaco_mav.geo.slope import ground_leg
+from gdgaco_mav.geo.source import NEAREST_TIE_PX, SAMPLE_STEP_PX, bilinear, surface_of, upper
+from gdgaco_mav.geo.terrain import Terrain, implausible
 from gdgaco_mav.plan import _build_kernels as bk
 from gdgaco_mav.plan import _graph_kernels as gk
 from gdgaco_mav.world.obstacles import MovingObstacle, Obstacle, static_signed_distance
@@ -179,6 +188,10 @@ class Problem:
 
 
 # --- building -------------------------------------------------------------------------------
+def _tan(deg: float) -> float:
+    return math.inf if deg >= 90.0 else math.tan(math.radians(deg))
+
+
 def _moving_array(moving: Sequence[MovingObstacle]) -> np.ndarray:
     rows = [(m.x_m, m.y_m, m.z_m, m.vx_m_s, m.vy_m_s, m.vz_m_s, m.radius_m, m.t0_s,
              math.nan if m.height_m is None else m.height_m) for m in moving]
@@ -238,6 +251,10 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     if not np.isfinite(elev).all():
         bad = np.argwhere(~np.isfinite(elev))[0]
         raise InvalidProblemError(f"terrain: elevation holds NaN/inf (first at row {bad[0]}, col {bad[1]})")
+    if implausible(elev).any():
+        bad = np.argwhere(implausible(elev))[0]
+        raise InvalidProblemError(f"terrain: implausible height {float(elev[bad[0], bad[1]]):g} m "
+                                  f"at row {bad[0]}, col {bad[1]}")
     if not math.isfinite(start_time_s):
         raise InvalidProblemError(f"start_time_s: must be finite, got {start_time_s!r}")
     _check_xy(terrain, start_xy, "start_xy")
@@ -248,7 +265,8 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     sep = float(veh.radius_m + veh.clearance_m)
     ny, nx = terrain.shape
     res = float(terrain.resolution_m)
-    z_cells = elev.astype(np.float64).ravel()
+    surf = surface_of(terrain)
+    uu, vv = (a.ravel() for a in surf.grid_uv(terrain))
 
     if profile.is_air:
         air = profile.air
@@ -265,6 +283,12 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
             f"terrain: a {ny}x{nx}x{n_layers} {'air' if profile.is_air else 'ground'} graph has "
             f"{n * len(dirs):,} edge slots (limit {MAX_EDGE_SLOTS:,}); plan on a smaller window")
 
+    if profile.is_air:
+        guard = surf.guard_raster(lateral_margin_m=profile.air.lateral_margin_m,
+                                  void_extra_m=profile.air.void_extra_clearance_m)
+        z_cells = upper(guard, uu, vv)
+    else:
+        z_cells = bilinear(surf.raster.heights_m, uu, vv)
     node_z = (z_cells[:, None] + layers[None, :]).ravel()
     # static obstacle clearance (eq. 10) on node centres
     if static:
@@ -275,10 +299,17 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         clearance = np.asarray(static_signed_distance(static, xs, ys, node_z), dtype=np.float64)
     else:
         clearance = np.full(n, np.inf)
+    traversable = clearance >= sep
+    terrain_ok = np.empty((n, len(dirs)), dtype=np.bool_)
+    dirs_c = np.ascontiguousarray(dirs)
     if profile.is_air:
-        traversable = clearance >= sep
+        bk.air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs_c, SAMPLE_STEP_PX, NEAREST_TIE_PX,
+                          float(profile.air.min_agl_m), terrain_ok)
     else:
-        traversable = traversable_mask(terrain, veh).ravel() & (clearance >= sep)
+        bk.ground_terrain_ok(surf.raster.heights_m, surf.raster.void_mask, veh.void_policy == "unknown", uu, vv,
+                             surf.grid_jacobian(terrain), ny, nx, dirs_c, res, SAMPLE_STEP_PX,
+                             math.tan(math.radians(veh.min_slope_deg)), _tan(veh.max_slope_deg),
+                             _tan(veh.max_cross_slope_deg), terrain_ok)
     if occupancy is not None:
         rr, cc = np.divmod(np.arange(ny * nx), nx)
         xs, ys = terrain.cell_center_xy(rr, cc)
@@ -303,16 +334,13 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         e_ref = float(ground_edge_energy_j(1.0, 0.0, **gp))
     if not e_ref > 0:
         e_ref = 1.0
-    min_agl = float(profile.air.min_agl_m) if profile.is_air else 0.0
     # one chunk of nodes at a time: geometry (numba), the numpy energy model per direction, then
     # the edge objective, so that the temporaries stay small
-    dirs_c = np.ascontiguousarray(dirs)
     for a in range(0, n, _ENERGY_CHUNK):
         b = min(n, a + _ENERGY_CHUNK)
         dz_t = np.empty((n_dirs, b - a), dtype=np.float32)
         length_t = np.empty((n_dirs, b - a), dtype=np.float32)
-        bk.edge_geometry(z_cells, node_z, traversable, ny, nx, n_layers, dirs_c, res, profile.is_air, min_agl,
-                         nbr, dz_t, length_t, a)
+        bk.edge_geometry(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs_c, res, nbr, dz_t, length_t, a)
         for d in range(n_dirs):
             planar = res * math.hypot(int(dirs[d, 0]), int(dirs[d, 1]))
             if profile.is_air:
@@ -321,7 +349,9 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
                 energy32[a:b, d] = ground_edge_energy_j(length_t[d], np.arctan2(dz_t[d], planar), **gp)
         bk.edge_cost(nbr, length_t, energy32, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
                      cost, a)
+    del terrain_ok
     deg_count = (nbr >= 0).sum(axis=1).astype(np.int32)
+    traversable &= deg_count > 0  # a node no edge leaves cannot be used
 
     start = _node_for(terrain, profile, layers, start_xy, "start_xy")
     goal = _node_for(terrain, profile, layers, goal_xy, "goal_xy")

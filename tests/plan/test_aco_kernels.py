@@ -196,8 +196,8 @@ def test_one_iteration__matches_the_slow_reference(hills_terrain, xy_of, ugv, mo
                   obs_weight=1.0, lower_bound=float(h[p.start]))
     elite = None
     ants, tau_fast = run_kernels(p, h, tau0.copy(), np.zeros(p.n_nodes, np.int32), 1, mode, alpha, beta,
-                                 state=state, n_ants=6, max_nodes=60, elite=elite, elite_weight=1.0, **params)
-    ref_ants = slow_construct(p, h, tau0, mode, alpha, beta, XorShift(state), 6, 60)
+                                 state=state, n_ants=20, max_nodes=60, elite=elite, elite_weight=1.0, **params)
+    ref_ants = slow_construct(p, h, tau0, mode, alpha, beta, XorShift(state), 20, 60)  # 20: some ant reaches
     assert [a[0] for a in ants] == [a[0] for a in ref_ants]
     assert [a[1] for a in ants] == [a[1] for a in ref_ants] and any(a[1] for a in ants)
     ref_tau = slow_update(p, h, tau0, ref_ants, mode, elite=elite, elite_weight=1.0,

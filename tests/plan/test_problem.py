@@ -45,15 +45,34 @@ def test_graph__is_symmetric_and_costs_positive(hills_terrain, xy_of, ugv):
                 assert p.cost[i, d] == math.inf
 
 
-def test_cells_outside_the_slope_band__are_not_traversable(terrain_of, xy_of, ugv):
+def test_edges_outside_the_slope_band__are_removed_but_a_cell_beside_them_can_be_left(terrain_of, xy_of, ugv):
     z = np.zeros((6, 6))
     z[3, 3] = 30.0  # 45 degrees to every neighbour at 30 m resolution
     t = terrain_of(z)
-    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 5, 0))
+    p = build_problem(t, ugv, xy_of(t, 2, 3), xy_of(t, 0, 0))
     trav = p.traversable.reshape(6, 6)
-    assert not trav[3, 3] and not trav[2, 2] and not trav[4, 4]
-    assert trav[0, 0] and trav[5, 0]
-    assert (p.nbr[p.node_of(2, 2)] == -1).all()
+    assert not trav[3, 3] and (p.nbr[p.node_of(3, 3)] == -1).all()  # no way off the spike
+    d_in = next(k for k, v in enumerate(p.dirs.tolist()) if v == [1, 0, 0])
+    d_out = next(k for k, v in enumerate(p.dirs.tolist()) if v == [-1, 0, 0])
+    assert p.nbr[p.node_of(2, 3), d_in] == -1  # 45 deg up to the spike
+    assert p.nbr[p.node_of(2, 3), d_out] == p.node_of(1, 3)  # flat away from it
+    assert trav[2, 3] and trav[2, 2] and trav[4, 4]
+    r = plan(p, planner="astar")  # a rover standing beside a 45 deg drop drives away
+    assert r.ok
+
+
+def test_ground_edge__limited_by_the_cross_slope(terrain_of, xy_of, ugv):
+    yy = np.arange(8, dtype=float)[:, None] * np.ones((1, 8))
+    t = terrain_of(yy * 30.0 * math.tan(math.radians(17.0)))  # a 17 deg side slope falling north
+    p = build_problem(t, ugv, xy_of(t, 4, 1), xy_of(t, 4, 6))
+    east = next(k for k, v in enumerate(p.dirs.tolist()) if v == [0, 1, 0])
+    north = next(k for k, v in enumerate(p.dirs.tolist()) if v == [-1, 0, 0])
+    assert p.nbr[p.node_of(4, 1), north] == -1  # 17 deg grade > 15 deg band
+    assert p.nbr[p.node_of(4, 1), east] == p.node_of(4, 2)  # along the contour: 0 grade, 17 deg roll <= 20
+    import dataclasses
+    strict = dataclasses.replace(ugv, vehicle=dataclasses.replace(ugv.vehicle, max_cross_slope_deg=10.0))
+    q = build_problem(t, strict, xy_of(t, 4, 1), xy_of(t, 4, 6))
+    assert q.nbr[q.node_of(4, 1), east] == -1 and not q.traversable[q.start]
 
 
 def test_static_obstacle__blocks_cells_within_radius_plus_vehicle_separation(terrain_of, xy_of, ugv):
@@ -120,13 +139,43 @@ def test_air_problem__has_layers_above_terrain_and_26_neighbours(hills_terrain, 
 
 def test_air_diagonal_over_a_ridge_corner__is_removed_when_midpoint_too_low(terrain_of, xy_of, copter):
     z = np.zeros((2, 2))
-    z[0, 1] = z[1, 0] = 200.0  # the diagonal (0,0)-(1,1) passes between two high cells
+    z[0, 1] = z[1, 0] = 40.0  # the diagonal (0,0)-(1,1) passes between two high cells
     t = terrain_of(z)
     p = build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 1, 1))
     d = next(k for k, v in enumerate(p.dirs.tolist()) if v == [1, 1, 0])
-    assert p.nbr[p.node_of(0, 0, 0), d] == -1  # mid 20 m AGL vs 100 m mean of the 2x2 block
-    d_up = next(k for k, v in enumerate(p.dirs.tolist()) if v == [0, 1, 0])
-    assert p.nbr[p.node_of(0, 0, 0), d_up] == p.node_of(0, 1, 0)
+    assert p.nbr[p.node_of(0, 0, 0), d] == -1  # 20 m AGL at the ends, 20 m over the 20 m saddle mean
+    assert p.nbr[p.node_of(0, 0, 2), d] == p.node_of(1, 1, 2)  # 70 m AGL clears it
+    d_flat = next(k for k, v in enumerate(p.dirs.tolist()) if v == [0, 1, 0])
+    assert p.nbr[p.node_of(0, 0, 0), d_flat] == -1  # level at 20 m towards a 40 m cell: the nearest pixel is 40 m
+
+
+def test_air_edges__keep_min_agl_above_the_source_not_the_resampled_grid(tmp_path, copter):
+    from gdgaco_mav.geo import load_terrain
+    from gdgaco_mav.geo.source import surface_of
+    from affine import Affine
+
+    from tests.geo._synthetic import write_geotiff
+
+    # a 1-pixel-wide north-south ridge 300 m high on 3" pixels: a 92 m grid warped from it lowers it
+    z = np.full((40, 60), 500.0, dtype=np.float32)
+    z[:, 30] = 800.0
+    step = 1 / 1200  # 3 arc-seconds
+    path = write_geotiff(tmp_path / "ridge.tif", z, crs="EPSG:4326", transform=Affine(step, 0, 8.0, 0, -step, 46.05))
+    t = load_terrain([path])
+    assert float(t.elevation_m.max()) < 790.0  # the grid has lost the ridge top
+    p = build_problem(t, copter, t.cell_center_xy(10, 2), t.cell_center_xy(10, t.shape[1] - 3))
+    surf = surface_of(t)
+    nodes = np.arange(p.n_nodes)
+    xyz = p.xyz_of(nodes)
+    for i in nodes[::7]:
+        for d in range(p.nbr.shape[1]):
+            j = p.nbr[i, d]
+            if j < 0:
+                continue
+            prof = surf.profile(xyz[i, :2], xyz[j, :2])
+            s = np.linspace(0.0, 1.0, prof.x_m.size)
+            alt = xyz[i, 2] + (xyz[j, 2] - xyz[i, 2]) * s
+            assert np.min(alt - prof.surface_m) >= copter.air.min_agl_m - 1e-3
 
 
 def test_with_start__shares_the_graph_and_the_cost_to_go(hills_terrain, xy_of, ugv):
@@ -144,7 +193,11 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
     t = hills_terrain(7, seed=4, amp_m=80.0)
     cyl = Cylinder(x_m=100.0, y_m=110.0, radius_m=20.0, z_min_m=0.0, z_max_m=170.0)
     p = build_problem(t, profile, xy_of(t, 0, 0), xy_of(t, 6, 6), obstacles=[cyl])
-    z, res, L = t.elevation_m.astype(float), t.resolution_m, p.n_layers
+    from gdgaco_mav.geo.slope import ground_leg
+    from gdgaco_mav.geo.source import surface_of
+
+    surf = surface_of(t)
+    res, L = t.resolution_m, p.n_layers
     lengths = p.length_m
     sep = profile.vehicle.radius_m + profile.vehicle.clearance_m
     for r in range(7):
@@ -156,10 +209,16 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
                     inside = 0 <= r2 < 7 and 0 <= c2 < 7 and 0 <= l2 < L
                     j = p.node_of(r2, c2, l2) if inside else -1
                     ok = inside and p.traversable[i] and p.traversable[j]
-                    if ok and profile.is_air and dr and dc:
-                        mid = 0.5 * (p.node_z_m[i] + p.node_z_m[j])
-                        ok = mid - (z[r, c] + z[r2, c2] + z[r, c2] + z[r2, c]) / 4 >= profile.air.min_agl_m
-                    assert p.nbr[i, d] == (j if ok else -1)
+                    if ok and profile.is_air:  # slow reference: sample the guard surface in numpy
+                        prof = surf.profile(xy_of(t, r, c), xy_of(t, r2, c2),
+                                            lateral_margin_m=profile.air.lateral_margin_m,
+                                            void_extra_m=profile.air.void_extra_clearance_m)
+                        s = np.linspace(0.0, 1.0, prof.x_m.size)
+                        alt = p.node_z_m[i] + (p.node_z_m[j] - p.node_z_m[i]) * s
+                        ok = bool(np.min(alt - prof.guard_m) >= profile.air.min_agl_m - 1e-6)
+                    elif ok:
+                        ok = ground_leg(surf, xy_of(t, r, c), xy_of(t, r2, c2)).within(profile)
+                    assert p.nbr[i, d] == (j if ok else -1), (r, c, layer, d)
                     if ok:
                         dz = p.node_z_m[j] - p.node_z_m[i]
                         d_ij = math.sqrt((res * math.hypot(dr, dc)) ** 2 + dz ** 2)

@@ -1,0 +1,327 @@
+"""The source raster under a :class:`~gdgaco_mav.geo.terrain.Terrain`: the heights as the DEM file
+gives them, at the file's own pixel spacing, with the voids that were filled.
+
+The planning grid is a resampled copy (a local metric grid with square cells), and resampling
+cuts ridges and fills gorges. Every terrain check that guards a vehicle is therefore made on
+*this* surface, never on the grid:
+
+* :meth:`SourceSurface.height_at`: bilinear between source pixel centres (what ArduPilot's
+  terrain code does with its own grid), clamped at the raster's edge;
+* :meth:`SourceSurface.guard_at`: ``max(bilinear, nearest pixel)`` of the **guard raster**, i.e.
+  the source heights raised by ``void_extra_m`` on filled voids and dilated by a grey-scale
+  maximum over a disc of radius ``lateral_margin_m`` (the vehicle's cross-track error). It is
+  never lower than the source data under any point within the margin;
+* :meth:`SourceSurface.void_at`: a point whose bilinear support (its four surrounding pixels)
+  holds a filled void.
+
+Positions are local metres of the terrain's frame; they map to fractional pixel coordinates
+``(u, v)`` (``u`` along the raster's columns, ``v`` along its rows, pixel centre ``(i, j)`` at
+``u = i, v = j``) by pyproj and the raster's affine transform. :meth:`grid_uv` gives the pixel
+coordinates of every grid cell centre (transformed on a coarse lattice and interpolated, which
+is exact to < 1e-3 pixel), the input of the planner's kernels.
+
+A terrain built from an array (tests, synthetic grids) has no file behind it:
+:func:`surface_of` then uses the grid itself as its source (pixel = cell), so every caller has
+one code path.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyproj
+from affine import Affine
+
+from gdgaco_mav.geo.terrain import Terrain
+
+#: coarse lattice step (cells) on which grid centres are transformed before interpolation
+_LATTICE = 16
+#: sampling step along segments, in source pixels (4 samples per pixel crossed)
+SAMPLE_STEP_PX = 0.25
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class SourceRaster:
+    """One source window: filled heights on the file's pixel grid and where voids were."""
+
+    heights_m: np.ndarray  #: (rows, cols) float32, voids filled, metres AMSL
+    void_mask: np.ndarray  #: (rows, cols) bool, True where the file had a void
+    transform: Affine  #: pixel-corner transform in ``crs``
+    crs: pyproj.CRS
+    label: str  #: file name(s), for reports
+    pixel_size_m: tuple[float, float]  #: (along columns/E-W, along rows/N-S) metres at the area centre
+
+    def __post_init__(self) -> None:
+        if self.heights_m.ndim != 2 or self.heights_m.shape != self.void_mask.shape:
+            raise ValueError("heights_m and void_mask must be 2-D arrays of one shape")
+        if not np.isfinite(self.heights_m).all():
+            raise ValueError("source heights hold NaN or infinite values (voids must be filled)")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Profile:
+    """Samples of the source along one straight segment (local metres)."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    height_m: np.ndarray  #: bilinear source height
+    surface_m: np.ndarray  #: max(bilinear, nearest pixel) of the source (what ``min_agl`` is measured on)
+    guard_m: np.ndarray  #: the guard raster (voids raised, laterally dilated) at the samples
+    void: np.ndarray  #: bool, the sample's bilinear support holds a filled void
+    horizontal_m: float
+
+
+@dataclass(eq=False)
+class SourceSurface:
+    """The source raster seen from one local frame (see the module docstring)."""
+
+    raster: SourceRaster
+    frame_crs: pyproj.CRS
+    identity: bool = False  #: pixel coordinates are grid coordinates (no file behind the terrain)
+    _inv: Affine = field(init=False, repr=False)
+    _tr: pyproj.Transformer | None = field(init=False, repr=False)
+    _guards: dict = field(init=False, repr=False, default_factory=dict)
+    _uv: dict = field(init=False, repr=False, default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self._inv = ~self.raster.transform
+        self._tr = None if self.identity else pyproj.Transformer.from_crs(self.frame_crs, self.raster.crs,
+                                                                             always_xy=True)
+
+    # --- geometry ---------------------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.raster.heights_m.shape  # type: ignore[return-value]
+
+    @property
+    def step_m(self) -> float:
+        """Sampling step along a segment: a quarter of the finer pixel spacing, in metres."""
+        return SAMPLE_STEP_PX * min(self.raster.pixel_size_m)
+
+    def uv(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
+        """Fractional pixel coordinates (u = column, v = row; pixel centres at integers)."""
+        x, y = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
+        if self._tr is not None:
+            x, y = self._tr.transform(x, y)
+            x, y = np.asarray(x), np.asarray(y)
+        a = self._inv
+        u = a.a * x + a.b * y + a.c - 0.5
+        v = a.d * x + a.e * y + a.f - 0.5
+        return u, v
+
+    def grid_uv(self, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
+        """(u, v) of every cell centre of ``terrain``'s grid, each (ny, nx) float64 (cached)."""
+        key = (terrain.shape, terrain.resolution_m, terrain.x_min_m, terrain.y_max_m)
+        got = self._uv.get(key)
+        if got is not None:
+            return got
+        ny, nx = terrain.shape
+        rows = np.unique(np.r_[np.arange(0, ny, _LATTICE), ny - 1])
+        cols = np.unique(np.r_[np.arange(0, nx, _LATTICE), nx - 1])
+        rr, cc = np.meshgrid(rows, cols, indexing="ij")
+        xs, ys = terrain.cell_center_xy(rr, cc)
+        u_c, v_c = self.uv(xs, ys)
+        # separable linear interpolation of the lattice onto every cell (rows, then columns)
+        r_all, c_all = np.arange(ny), np.arange(nx)
+        out = []
+        for g in (u_c, v_c):
+            g = np.asarray(g, dtype=float).reshape(len(rows), len(cols))
+            by_row = np.empty((ny, len(cols)))
+            for k in range(len(cols)):
+                by_row[:, k] = np.interp(r_all, rows, g[:, k])
+            full = np.empty((ny, nx))
+            for r in range(ny):
+                full[r] = np.interp(c_all, cols, by_row[r])
+            out.append(full)
+        got = (out[0], out[1])
+        self._uv[key] = got
+        return got
+
+    # --- heights ----------------------------------------------------------------------------
+    def guard_raster(self, *, lateral_margin_m: float = 0.0, void_extra_m: float = 0.0) -> np.ndarray:
+        """Source heights + ``void_extra_m`` on voids, grey-dilated over a disc of
+        ``lateral_margin_m`` (an ellipse in pixels when the pixel sides differ); cached."""
+        if not (math.isfinite(lateral_margin_m) and lateral_margin_m >= 0):
+            raise ValueError(f"lateral_margin_m {lateral_margin_m!r}: must be >= 0")
+        if not (math.isfinite(void_extra_m) and void_extra_m >= 0):
+            raise ValueError(f"void_extra_m {void_extra_m!r}: must be >= 0")
+        key = (float(lateral_margin_m), float(void_extra_m))
+        g = self._guards.get(key)
+        if g is not None:
+            return g
+        r = self.raster
+        g = r.heights_m.astype(np.float32, copy=True)
+        if void_extra_m > 0 and r.void_mask.any():
+            g[r.void_mask] += np.float32(void_extra_m)
+        if lateral_margin_m > 0:
+            from scipy import ndimage
+
+            px, py = r.pixel_size_m
+            # a pixel is inside the margin when some point of it is (its centre within margin + half a diagonal)
+            ru = int(math.ceil(lateral_margin_m / px + 0.5))
+            rv = int(math.ceil(lateral_margin_m / py + 0.5))
+            dv, du = np.mgrid[-rv:rv + 1, -ru:ru + 1]
+            gap = np.hypot(np.maximum(np.abs(du) - 0.5, 0) * px, np.maximum(np.abs(dv) - 0.5, 0) * py)
+            foot = gap <= lateral_margin_m
+            g = ndimage.grey_dilation(g, footprint=foot, mode="nearest").astype(np.float32, copy=False)
+        self._guards[key] = g
+        return g
+
+    def height_at(self, x_m, y_m) -> np.ndarray:
+        """Bilinear source height between pixel centres (clamped at the raster's edge)."""
+        u, v = self.uv(x_m, y_m)
+        return bilinear(self.raster.heights_m, u, v)
+
+    def surface_at(self, x_m, y_m) -> np.ndarray:
+        """``max(bilinear, nearest pixel)`` of the source: never below either reading of the data."""
+        u, v = self.uv(x_m, y_m)
+        return upper(self.raster.heights_m, u, v)
+
+    def guard_at(self, x_m, y_m, *, lateral_margin_m: float = 0.0, void_extra_m: float = 0.0) -> np.ndarray:
+        """``max(bilinear, nearest)`` of :meth:`guard_raster`."""
+        u, v = self.uv(x_m, y_m)
+        return upper(self.guard_raster(lateral_margin_m=lateral_margin_m, void_extra_m=void_extra_m), u, v)
+
+    def void_at(self, x_m, y_m) -> np.ndarray:
+        """True where one of the four pixels around a point is a filled void."""
+        u, v = self.uv(x_m, y_m)
+        return touches(self.raster.void_mask, u, v)
+
+    def profile(self, p_xy, q_xy, *, lateral_margin_m: float = 0.0, void_extra_m: float = 0.0,
+                step_m: float | None = None) -> Profile:
+        """Samples from ``p_xy`` to ``q_xy`` (both included) at most ``step_m`` apart (default
+        :attr:`step_m`, a quarter pixel)."""
+        step = self.step_m if step_m is None else float(step_m)
+        horizontal = float(math.hypot(q_xy[0] - p_xy[0], q_xy[1] - p_xy[1]))
+        n = max(2, int(math.ceil(horizontal / step)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        x = p_xy[0] + (q_xy[0] - p_xy[0]) * s
+        y = p_xy[1] + (q_xy[1] - p_xy[1]) * s
+        u, v = self.uv(x, y)
+        h = self.raster.heights_m
+        return Profile(x_m=x, y_m=y, height_m=bilinear(h, u, v), surface_m=upper(h, u, v),
+                       guard_m=upper(self.guard_raster(lateral_margin_m=lateral_margin_m,
+                                                       void_extra_m=void_extra_m), u, v),
+                       void=touches(self.raster.void_mask, u, v), horizontal_m=horizontal)
+
+    def jacobian(self, x_m, y_m, *, h_m: float = 1.0) -> np.ndarray:
+        """(..., 4) du/dx, du/dy, dv/dx, dv/dy (pixels per metre) at local point(s)."""
+        x = np.asarray(x_m, dtype=float)
+        y = np.asarray(y_m, dtype=float)
+        ue, ve = self.uv(x + h_m, y)
+        uw, vw = self.uv(x - h_m, y)
+        un, vn = self.uv(x, y + h_m)
+        us, vs = self.uv(x, y - h_m)
+        return np.stack([(ue - uw) / (2 * h_m), (un - us) / (2 * h_m), (ve - vw) / (2 * h_m),
+                         (vn - vs) / (2 * h_m)], axis=-1)
+
+    def grid_jacobian(self, terrain: Terrain) -> np.ndarray:
+        """(ny*nx, 4) :meth:`jacobian` of every cell centre, by differences of :meth:`grid_uv`."""
+        u, v = self.grid_uv(terrain)
+        res = float(terrain.resolution_m)
+        out = np.zeros(u.shape + (4,))
+        for k, g in enumerate((u, v)):
+            if g.shape[1] > 1:
+                out[..., 2 * k] = np.gradient(g, axis=1) / res
+            if g.shape[0] > 1:
+                out[..., 2 * k + 1] = -np.gradient(g, axis=0) / res  # rows run south
+        if u.shape[1] == 1:  # one column: take the point derivative
+            out[..., 0] = self.jacobian(*terrain.cell_center_xy(0, 0))[0]
+        if u.shape[0] == 1:
+            out[..., 3] = self.jacobian(*terrain.cell_center_xy(0, 0))[3]
+        return out.reshape(-1, 4)
+
+    def describe(self) -> str:
+        """How heights are measured, for reports."""
+        px, py = self.raster.pixel_size_m
+        what = "the planning grid (no source raster)" if self.identity else f"the source raster {self.raster.label}"
+        return (f"on {what}, pixels {px:.1f} m x {py:.1f} m, sampled every {self.step_m:.1f} m along each "
+                f"segment; height = max(bilinear between pixel centres, nearest pixel)")
+
+
+# --- pointwise evaluation (numpy; the planner's kernels mirror these in numba) ---------------
+def _corners(shape, u, v):
+    rows, cols = shape
+    uc = np.clip(np.asarray(u, dtype=float), 0.0, cols - 1.0)
+    vc = np.clip(np.asarray(v, dtype=float), 0.0, rows - 1.0)
+    c0 = np.minimum(np.floor(uc).astype(np.int64), max(cols - 2, 0))
+    r0 = np.minimum(np.floor(vc).astype(np.int64), max(rows - 2, 0))
+    c1 = np.minimum(c0 + 1, cols - 1)
+    r1 = np.minimum(r0 + 1, rows - 1)
+    return uc, vc, r0, r1, c0, c1
+
+
+def bilinear(z: np.ndarray, u, v) -> np.ndarray:
+    """Bilinear interpolation of ``z`` at fractional pixel coordinates (clamped)."""
+    uc, vc, r0, r1, c0, c1 = _corners(z.shape, u, v)
+    tc, tr = uc - c0, vc - r0
+    top = z[r0, c0] * (1 - tc) + z[r0, c1] * tc
+    bot = z[r1, c0] * (1 - tc) + z[r1, c1] * tc
+    return np.asarray(top * (1 - tr) + bot * tr, dtype=float)
+
+
+#: a point this close (pixels) to the border between two pixels counts as in both (the nearest
+#: pixel is ambiguous there, and the grid's pixel coordinates are interpolated to ~1e-3 px)
+NEAREST_TIE_PX = 2e-3
+
+
+def nearest(z: np.ndarray, u, v) -> np.ndarray:
+    """The nearest pixel's value; on (within :data:`NEAREST_TIE_PX` of) a border, the higher one."""
+    rows, cols = z.shape
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    out = None
+    for eu in (-NEAREST_TIE_PX, NEAREST_TIE_PX):
+        c = np.clip(np.floor(u + 0.5 + eu).astype(np.int64), 0, cols - 1)
+        for ev in (-NEAREST_TIE_PX, NEAREST_TIE_PX):
+            r = np.clip(np.floor(v + 0.5 + ev).astype(np.int64), 0, rows - 1)
+            got = np.asarray(z[r, c], dtype=float)
+            out = got if out is None else np.maximum(out, got)
+    return out
+
+
+def upper(z: np.ndarray, u, v) -> np.ndarray:
+    """max(bilinear, nearest pixel)."""
+    return np.maximum(bilinear(z, u, v), nearest(z, u, v))
+
+
+def bilinear_grad(z: np.ndarray, u, v) -> tuple[np.ndarray, np.ndarray]:
+    """(dh/du, dh/dv) of the bilinear surface (zero along an axis one pixel wide)."""
+    uc, vc, r0, r1, c0, c1 = _corners(z.shape, u, v)
+    tc, tr = uc - c0, vc - r0
+    z = z.astype(float, copy=False)
+    dhdu = (z[r0, c1] - z[r0, c0]) * (1 - tr) + (z[r1, c1] - z[r1, c0]) * tr
+    dhdv = (z[r1, c0] - z[r0, c0]) * (1 - tc) + (z[r1, c1] - z[r0, c1]) * tc
+    return np.where(c1 == c0, 0.0, dhdu), np.where(r1 == r0, 0.0, dhdv)
+
+
+def touches(mask: np.ndarray, u, v) -> np.ndarray:
+    """True where one of the four pixels of the bilinear support is set."""
+    _, _, r0, r1, c0, c1 = _corners(mask.shape, u, v)
+    return mask[r0, c0] | mask[r0, c1] | mask[r1, c0] | mask[r1, c1]
+
+
+# --- one surface per terrain ------------------------------------------------------------------
+_SURFACES: "weakref.WeakKeyDictionary[Terrain, SourceSurface]" = weakref.WeakKeyDictionary()
+
+
+def surface_of(terrain: Terrain) -> SourceSurface:
+    """The terrain's :class:`SourceSurface` (its file's raster, else the grid itself); cached."""
+    got = _SURFACES.get(terrain)
+    if got is not None:
+        return got
+    src = terrain.source
+    if src is not None:
+        surf = SourceSurface(raster=src, frame_crs=terrain.frame.crs)
+    else:
+        res = float(terrain.resolution_m)
+        vm = terrain.void_mask if terrain.void_mask is not None else np.zeros(terrain.shape, dtype=bool)
+        raster = SourceRaster(heights_m=np.asarray(terrain.elevation_m, dtype=np.float32), void_mask=vm,
+                              transform=Affine(res, 0.0, terrain.x_min_m, 0.0, -res, terrain.y_max_m),
+                              crs=terrain.frame.crs, label="(planning grid)", pixel_size_m=(res, res))
+        surf = SourceSurface(raster=raster, frame_crs=terrain.frame.crs, identity=True)
+    _SURFACES[terrain] = surf
+    return surf
