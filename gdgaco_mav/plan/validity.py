@@ -5,14 +5,20 @@ answers for every caller — the waypoint reduction (:mod:`gdgaco_mav.plan.waypo
 daemon's checks of a candidate before upload, and the simulation's truth figures — with one
 sampling and one timing model:
 
-* :meth:`ValidityChecker.segment` samples a straight segment at half the DEM resolution, times it
+* :meth:`ValidityChecker.segment` samples a straight segment every quarter pixel of the **source
+  raster** (:mod:`gdgaco_mav.geo.source`: the DEM file's own pixels, not the resampled grid), times it
   with the vehicle's own model (ground: surface length at cruise speed; copter: the multirotor
   edge time with climb/descent rates) starting at ``start_time_s + t0_s``, and measures the
   obstacle clearance (static at the samples; moving at the samples *and* at the exact closest
   approach between them), the height above terrain and the slope along it;
 * :meth:`ValidityChecker.terrain_ok` is the terrain part of the verdict (copter: clearance above
-  ground within ``[min_agl_m, max_agl_m]``; UGV: every crossed cell in the slope band and the
-  slope between samples at most ``max_slope_deg``) — the one place where terrain is judged;
+  the guard surface — ``max(bilinear, nearest pixel)`` of the source, raised by
+  ``void_extra_clearance_m`` over filled voids and dilated by ``lateral_margin_m`` — at least
+  ``min_agl_m``, and at most ``max_agl_m`` above the source; UGV: the grade between samples and
+  eq. 4 end to end inside the slope band, the cross slope at most ``max_cross_slope_deg``, no
+  filled void with ``void_policy = "unknown"``) — the one place where terrain is judged.
+  ``Segment.agl_min_m`` is the clearance above the source itself (what reports call
+  ``min_agl_m``), ``Segment.guard_agl_min_m`` the one above the guard surface (what is checked);
 * :meth:`ValidityChecker.obstacles_ok` is the obstacle part (clearance ≥ radius + clearance);
 * :meth:`ValidityChecker.valid` is both;
 * :meth:`ValidityChecker.check_route` checks every segment of a timed route (waypoints with
@@ -29,7 +35,8 @@ import numpy as np
 
 from gdgaco_mav.config import VehicleProfile
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j, multirotor_edge_time_s
-from gdgaco_mav.geo.slope import traversable_mask
+from gdgaco_mav.geo.slope import ground_leg
+from gdgaco_mav.geo.source import bilinear, surface_of, touches, upper
 from gdgaco_mav.geo.terrain import Terrain
 from gdgaco_mav.world.obstacles import MovingObstacle, static_signed_distance
 
@@ -48,7 +55,10 @@ class Segment:
     agl_min_m: float
     agl_max_m: float
     slope_max_deg: float
-    cells_ok: bool
+    cells_ok: bool  #: UGV: grade band, cross slope and voids hold (:class:`~gdgaco_mav.geo.slope.GroundLeg`)
+    guard_agl_min_m: float = math.nan  #: least height above the guard surface (copter; what is checked)
+    void_m: float = 0.0  #: horizontal length over filled voids
+    cross_max_deg: float = 0.0  #: UGV: steepest slope across the direction of travel
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -73,9 +83,24 @@ class ValidityChecker:
         self.moving = tuple(o for o in obstacles if isinstance(o, MovingObstacle))
         self.sep_m = float(profile.vehicle.radius_m + profile.vehicle.clearance_m)
         self.speed = float(profile.vehicle.cruise_speed_m_s)
-        self.step_m = 0.5 * float(terrain.resolution_m)
+        self.surface = surface_of(terrain)
+        self.step_m = self.surface.step_m
         self.start_time_s = float(start_time_s)
-        self.mask = None if self.air else traversable_mask(terrain, profile.vehicle)
+        a = profile.air
+        self.guard = (self.surface.guard_raster(lateral_margin_m=a.lateral_margin_m, void_extra_m=a.void_extra_clearance_m)
+                      if self.air else None)
+
+    # -- terrain under a point -------------------------------------------------------------
+    def ground_m(self, x_m, y_m) -> np.ndarray:
+        """Source height (bilinear between pixel centres): where the vehicle stands or lands."""
+        return self.surface.height_at(x_m, y_m)
+
+    def floor_m(self, x_m, y_m) -> np.ndarray:
+        """The surface clearance is kept above: the guard surface for a copter, else the source."""
+        if self.guard is None:
+            return self.ground_m(x_m, y_m)
+        u, v = self.surface.uv(x_m, y_m)
+        return upper(self.guard, u, v)
 
     def with_obstacles(self, obstacles: Sequence, start_time_s: float | None = None) -> "ValidityChecker":
         """The same checker against another set of obstacles (the traffic of another moment)."""
@@ -105,7 +130,9 @@ class ValidityChecker:
         s = np.linspace(0.0, 1.0, n)
         x = p[0] + (q[0] - p[0]) * s
         y = p[1] + (q[1] - p[1]) * s
-        ground = np.asarray(self.terrain.height_at(x, y), dtype=float)
+        u, v = self.surface.uv(x, y)
+        src = self.surface.raster
+        ground = bilinear(src.heights_m, u, v)
         z = p[2] + (q[2] - p[2]) * s if self.air else ground
         ds = horizontal / (n - 1)
         dh = np.diff(ground)
@@ -119,19 +146,22 @@ class ValidityChecker:
             for ob in self.moving:
                 clearance = min(clearance, float(np.min(ob.signed_distance_at(t, x, y, z))),
                                 self._closest_approach(ob, x, y, z, s, t))
-        agl = z - ground
-        slope = float(np.degrees(np.arctan(np.max(np.abs(dh)) / ds))) if ds > 0 and n > 1 else 0.0
+        void = touches(src.void_mask, u, v)
+        void_m = float(ds * np.count_nonzero(void[:-1] | void[1:])) if n > 1 else 0.0
+        if self.air:
+            agl = z - upper(src.heights_m, u, v)  # above the source: max(bilinear, nearest pixel)
+            guard_agl = float(np.min(z - upper(self.guard, u, v)))
+            slope = float(np.degrees(np.arctan(np.max(np.abs(dh)) / ds))) if ds > 0 and n > 1 else 0.0
+            cells_ok, cross = True, 0.0
+        else:
+            agl = z - ground
+            guard_agl = math.nan
+            leg = ground_leg(self.surface, p, q, step_m=self.step_m)
+            slope, cross, cells_ok = leg.grade_max_deg, leg.cross_max_deg, leg.within(self.profile)
         return Segment(x=x, y=y, z=z, ground=ground, horizontal_m=horizontal, duration_s=duration,
                        clearance_m=clearance, agl_min_m=float(np.min(agl)), agl_max_m=float(np.max(agl)),
-                       slope_max_deg=slope, cells_ok=self._cells_ok(x, y))
-
-    def _cells_ok(self, x: np.ndarray, y: np.ndarray) -> bool:
-        if self.mask is None:
-            return True
-        r, c = self.terrain.xy_to_cell(x, y)
-        r = np.clip(np.asarray(r), 0, self.mask.shape[0] - 1)
-        c = np.clip(np.asarray(c), 0, self.mask.shape[1] - 1)
-        return bool(np.all(self.mask[r, c]))
+                       slope_max_deg=slope, cells_ok=cells_ok, guard_agl_min_m=guard_agl, void_m=void_m,
+                       cross_max_deg=cross)
 
     @staticmethod
     def _closest_approach(ob: MovingObstacle, x: np.ndarray, y: np.ndarray, z: np.ndarray, s: np.ndarray,
@@ -157,13 +187,25 @@ class ValidityChecker:
         if self.air:
             a = self.profile.air
             high_ok = seg.agl_max_m <= a.max_agl_m + 1e-6 or not ceiling
-            return seg.agl_min_m >= a.min_agl_m - 1e-6 and high_ok
-        return seg.cells_ok and seg.slope_max_deg <= self.profile.vehicle.max_slope_deg + 1e-9
+            return seg.guard_agl_min_m >= a.min_agl_m - 1e-6 and high_ok
+        return seg.cells_ok
 
     def terrain_safe(self, seg: Segment) -> bool:
         """The safety-critical part of the terrain check (copter: not below ``min_agl_m``; a
         UGV's slope band is a validity, not a collision, matter)."""
-        return not self.air or seg.agl_min_m >= self.profile.air.min_agl_m - 1e-6
+        return not self.air or seg.guard_agl_min_m >= self.profile.air.min_agl_m - 1e-6
+
+    def terrain_shortfall(self, seg: Segment) -> str:
+        """One line on what a segment's terrain check found (for problem lists)."""
+        if self.air:
+            a = self.profile.air
+            return (f"{seg.guard_agl_min_m:.1f} m above terrain (with {a.lateral_margin_m:g} m lateral margin and "
+                    f"{a.void_extra_clearance_m:g} m over voids; {seg.agl_min_m:.1f} m above the source) "
+                    f"< {a.min_agl_m:g} m")
+        v = self.profile.vehicle
+        return (f"outside the slope limits (grade {seg.slope_max_deg:.1f} deg, band {v.min_slope_deg:g}-"
+                f"{v.max_slope_deg:g}; cross slope {seg.cross_max_deg:.1f} deg, limit {v.max_cross_slope_deg:g}"
+                f"{'; over a filled void' if seg.void_m > 0 and v.void_policy == 'unknown' else ''})")
 
     def obstacles_ok(self, seg: Segment) -> bool:
         return seg.clearance_m >= self.sep_m
@@ -206,7 +248,7 @@ class ValidityChecker:
             if not chk.obstacles_ok(seg):
                 problems.append(f"{where}: obstacle clearance {seg.clearance_m:.1f} m < {chk.sep_m:.1f} m")
             if not chk.terrain_safe(seg):
-                problems.append(f"{where}: {seg.agl_min_m:.1f} m above terrain < {chk.profile.air.min_agl_m:g} m")
+                problems.append(f"{where}: {chk.terrain_shortfall(seg)}")
             clearance = min(clearance, seg.clearance_m)
             agl_min = min(agl_min, seg.agl_min_m)
             t_s += seg.duration_s

@@ -7,10 +7,14 @@
    whose straight segment is still valid and costs no more energy than the stretch of the
    planned path it replaces (greedy, extending while both hold):
 
-   * UGV: every cell the segment crosses is inside the slope band (§3.3.1 mask) and the slope
-     *along* the segment, between samples, is at most ``max_slope_deg``;
-   * copter: the clearance above the (bilinear) terrain along the segment is at least
-     ``air.min_agl_m``, sampled at half the DEM resolution, and at most ``air.max_agl_m``;
+   every terrain check is the validity checker's (:mod:`gdgaco_mav.plan.validity`), made on the
+   DEM's **source raster** sampled every quarter pixel, not on the planning grid:
+
+   * UGV: the grade between samples and eq. 4 end to end inside the slope band, the cross slope
+     at most ``max_cross_slope_deg``, no filled void (``void_policy = "unknown"``);
+   * copter: the clearance above the guard surface (source, +``void_extra_clearance_m`` over
+     voids, dilated by ``lateral_margin_m``) is at least ``air.min_agl_m``, and at most
+     ``air.max_agl_m`` above the source;
    * both: the obstacle clearance along the segment is at least ``radius + clearance`` of the
      vehicle, static obstacles at the segment's altitude and moving ones where they will be when
      the vehicle passes (cumulative time along the route at cruise speed, plus the start time);
@@ -61,13 +65,15 @@ class WaypointRoute:
     length_m: float  #: surface length (UGV) or 3-D flight length (copter)
     energy_j: float
     min_clearance_m: float  #: least obstacle clearance along all segments (inf: no obstacle)
-    min_agl_m: float  #: least height above terrain along the segments (UGV: 0)
+    min_agl_m: float  #: least height above the source raster (max(bilinear, nearest pixel)) along the segments (UGV: 0)
     max_agl_m: float  #: greatest height above terrain along the segments (UGV: 0)
     max_slope_deg: float  #: steepest slope along the segments (between samples)
     turns: int  #: interior waypoints where the heading changes
     valid: bool  #: every segment clears obstacles, (UGV) the slope band, (copter) min_agl_m
     problems: tuple[str, ...] = ()  #: one line per failed check (empty when ``valid``)
     safe: bool = True  #: obstacle clearance and (copter) terrain clearance hold on every segment
+    void_length_m: float = 0.0  #: horizontal length of route over filled DEM voids
+    terrain_measure: str = ""  #: how ``min_agl_m`` / ``max_slope_deg`` were measured (the source raster)
 
     @property
     def n_waypoints(self) -> int:
@@ -116,10 +122,10 @@ def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehiclePr
     if goal_xy is not None:
         pts[-1, :2] = goal_xy
     chk = ValidityChecker(terrain, profile, obstacles, start_time_s)
-    ground = np.asarray(terrain.height_at(pts[:, 0], pts[:, 1]), dtype=float)
+    ground = np.asarray(chk.ground_m(pts[:, 0], pts[:, 1]), dtype=float)  # the source raster, bilinear
     if profile.is_air:
         assert profile.air is not None
-        pts[:, 2] = np.maximum(pts[:, 2], ground + profile.air.cruise_agl_m)
+        pts[:, 2] = np.maximum(pts[:, 2], np.asarray(chk.floor_m(pts[:, 0], pts[:, 1])) + profile.air.cruise_agl_m)
     else:
         pts[:, 2] = ground
 
@@ -172,7 +178,7 @@ def _raise_altitudes(idx: list[int], z: np.ndarray, pts: np.ndarray, chk: Validi
             p = np.array([pts[a, 0], pts[a, 1], z[a]])
             q = np.array([pts[b, 0], pts[b, 1], z[b]])
             seg = chk.segment(p, q, 0.0)
-            deficit = min_agl - seg.agl_min_m
+            deficit = min_agl - seg.guard_agl_min_m
             if deficit > 1e-6:
                 z[a] += deficit + 0.01
                 z[b] += deficit + 0.01
@@ -222,6 +228,7 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: ValidityChe
     length = energy = 0.0
     clearance = math.inf
     agl_min, agl_max, slope_max = math.inf, -math.inf, 0.0
+    void_m = 0.0
     valid = safe = True
     problems: list[str] = []
     for a, b in zip(range(len(idx) - 1), range(1, len(idx))):
@@ -231,14 +238,15 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: ValidityChe
             problems.append(f"{where}: obstacle clearance {seg.clearance_m:.1f} m < {chk.sep_m:.1f} m")
             safe = False
         if not chk.terrain_safe(seg):
-            problems.append(f"{where}: {seg.agl_min_m:.1f} m above terrain < {profile.air.min_agl_m:g} m")
+            problems.append(f"{where}: {chk.terrain_shortfall(seg)}")
             safe = False
         if not profile.is_air and not chk.terrain_ok(seg):
-            problems.append(f"{where}: outside the slope band (steepest {seg.slope_max_deg:.1f} deg)")
+            problems.append(f"{where}: {chk.terrain_shortfall(seg)}")
         times.append(times[-1] + seg.duration_s)
         clearance = min(clearance, seg.clearance_m)
         agl_min, agl_max = min(agl_min, seg.agl_min_m), max(agl_max, seg.agl_max_m)
         slope_max = max(slope_max, seg.slope_max_deg)
+        void_m += seg.void_m
         valid &= chk.valid(seg, ceiling=False)
         seg_len, seg_e = chk.energy_j(seg)
         length += seg_len
@@ -257,4 +265,5 @@ def _route(idx: list[int], pts: np.ndarray, ground: np.ndarray, chk: ValidityChe
                          min_agl_m=float(agl_min) if math.isfinite(agl_min) else 0.0,
                          max_agl_m=float(agl_max) if math.isfinite(agl_max) else 0.0,
                          max_slope_deg=slope_max, turns=count_heading_changes(xyz), valid=bool(valid),
-                         problems=tuple(problems), safe=bool(safe))
+                         problems=tuple(problems), safe=bool(safe), void_length_m=void_m,
+                         terrain_measure=chk.surface.describe())
