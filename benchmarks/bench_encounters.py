@@ -1,4 +1,4 @@
-"""Encounter suite: seeded random encounters on real terrain windows, closed loop vs open loop.
+"""Encounter suite: seeded random encounters on real terrain windows, flown through the daemon's policy.
 
 Each encounter (see ``gdgaco_mav/sim/encounters.py``) places moving obstacles so that they meet
 the vehicle's first route (crossing, head-on, overtaking, several along the route, several at once), then flies it three
@@ -28,7 +28,8 @@ import numpy as np
 
 from gdgaco_mav.config import ThreatParams, load_vehicle
 from gdgaco_mav.geo import load_terrain
-from gdgaco_mav.sim.encounters import KINDS, make_encounter, random_window, run_encounter
+from gdgaco_mav.experiments.flight import run_encounter
+from gdgaco_mav.sim.encounters import KINDS, make_encounter, random_window
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "srtm3"
@@ -48,7 +49,11 @@ def main() -> int:
     ap.add_argument("--planner", default="gdgaco", choices=("gdgaco", "astar"))
     ap.add_argument("--sensing", default="truth", choices=("truth", "adsb"),
                     help="closed loop senses true states or ADS-B reports through the traffic table")
-    ap.add_argument("--ugv-cid", type=float, default=None, help="C_Id threshold of UGV encounters (default 300)")
+    ap.add_argument("--ugv-cid", type=float, default=None,
+                    help="C_Id threshold of UGV encounters (default: the profile's [avoidance])")
+    ap.add_argument("--cid-mode", default="closing", choices=("closing", "paper"), help="V_Ob of eq. 12")
+    ap.add_argument("--warn-time", type=float, default=None, help="time-to-CPA horizon (default: the profile's)")
+    ap.add_argument("--no-oracle", action="store_true", help="skip the all-seeing run (faster)")
     args = ap.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                             text=True).stdout.strip()
@@ -67,8 +72,8 @@ def main() -> int:
         if veh == "ugv" and tname == "N27E086":
             tname = names[0] if names[0] != "N27E086" else names[-1]
         win = random_window(terrains[tname], rng, 40 if veh == "copter" else 24)
-        threat = (ThreatParams(sensing_range_m=400.0, cid_threshold=args.ugv_cid)
-                  if veh == "ugv" and args.ugv_cid is not None else None)
+        threat = ThreatParams(sensing_range_m=2000.0 if veh == "copter" else 400.0, cid_mode=args.cid_mode,
+                              cid_threshold=args.ugv_cid if veh == "ugv" else None, warn_time_s=args.warn_time)
         world = make_encounter(win, profiles[veh], rng, kind=kind, index=i, tick_s=1.0 if veh == "copter" else 2.0,
                                threat=threat)
         i += 1
@@ -76,22 +81,24 @@ def main() -> int:
             skipped += 1
             continue
         rows.append(run_encounter(world, index=i - 1, kind=kind, terrain_name=tname, planner=args.planner, seed=i,
-                                  sensing=args.sensing))
+                                  sensing=args.sensing, oracle=not args.no_oracle))
         if len(rows) % 20 == 0:
             print(f"  {len(rows)} encounters, {time.perf_counter() - t_all:.0f} s", file=sys.stderr, flush=True)
     wall = time.perf_counter() - t_all
 
     print(f"encounter suite: {len(rows)} encounters (+{skipped} windows without a first plan skipped), "
           f"planner {args.planner}, sensing {args.sensing}, commit {commit}, {wall:.0f} s wall")
-    print(f"terrain windows from: {', '.join(names)}; UGV C_Id threshold "
-          f"{args.ugv_cid if args.ugv_cid is not None else 300.0:g}, copter 30")
+    print(f"terrain windows from: {', '.join(names)}; cid_mode {args.cid_mode}, UGV C_Id threshold "
+          f"{args.ugv_cid if args.ugv_cid is not None else profiles['ugv'].avoidance.cid_threshold:g}, copter "
+          f"{profiles['copter'].avoidance.cid_threshold:g}; warn time "
+          f"{args.warn_time if args.warn_time is not None else 'profile'}; through the daemon's policy")
     groups = defaultdict(list)
     for r in rows:
         groups[(r.vehicle, r.kind)].append(r)
     groups[("all", "all")] = rows
     hdr = (f"{'vehicle':<7} {'kind':<10} {'n':>4} {'free':>4} | {'closed: coll':>12} {'enc':>4} {'goal':>4} "
            f"{'min_sep_m':>9} | {'open: coll':>10} {'enc':>4} {'min_sep_m':>9} | {'replans':>7} {'replan_ms p50':>13} "
-           f"{'p90':>6}")
+           f"{'p90':>6} {'actions':>7}")
     print(hdr)
     for key in sorted(groups, key=lambda k: (k[0] == "all", k)):
         g = groups[key]
@@ -104,7 +111,7 @@ def main() -> int:
               f"{sum(r.closed.reached_goal for r in g):>4} {min(r.closed.min_separation_m for r in g):>9.2f} | "
               f"{sum(r.open.collisions for r in g):>10} {sum(r.open.collisions > 0 for r in g):>4} "
               f"{min(r.open.min_separation_m for r in g):>9.2f} | {sum(r.closed.replans for r in g):>7} "
-              f"{p50:>13.1f} {p90:>6.1f}")
+              f"{p50:>13.1f} {p90:>6.1f} {sum(r.closed.safe_actions for r in g):>7}")
     unsolved = [r for r in rows if not r.free_route_exists]
     print(f"collision-free route witnessed in {len(rows) - len(unsolved)}/{len(rows)} encounters; "
           f"closed-loop collisions there: {sum(r.closed.collisions for r in rows if r.free_route_exists)}; "

@@ -167,6 +167,31 @@ class MultirotorEnergyParams:
 
 
 @dataclass(**_VALUE)
+class AvoidanceParams:
+    """How this vehicle reacts to traffic (the daemon's horizons and its safe action)."""
+
+    cid_threshold: float = 30.0  #: eq. 12 threshold (C_Id with Δt = 1 s: seconds to cover the gap)
+    warn_time_s: float = 30.0  #: threat when the route's conflict is this close in time (AVD_W_TIME)
+    #: take the safe action when a conflict of the mission on the vehicle is this close in time
+    #: and no checked re-route is on the vehicle
+    action_time_s: float = 15.0
+    #: what the safe action may do, in order of preference: "brake" (copter BRAKE), "loiter",
+    #: "climb", "descend", "rtl", "land", "hold" (rover HOLD); the first whose stationary
+    #: prediction is clear of every track is taken (else the one with the largest margin)
+    safe_actions: tuple[str, ...] = ("brake", "climb", "descend")
+    climb_m: float = 30.0  #: height change of a "climb" / "descend" action
+    max_plan_age_s: float = 5.0  #: a plan older than this (daemon clock) is dropped, not uploaded
+
+    def __post_init__(self) -> None:
+        _check(self.cid_threshold > 0 and self.warn_time_s >= 0 and self.action_time_s >= 0,
+               "cid_threshold > 0, warn_time_s >= 0, action_time_s >= 0 required")
+        known = {"brake", "loiter", "climb", "descend", "rtl", "land", "hold"}
+        _check(len(self.safe_actions) >= 1 and set(self.safe_actions) <= known,
+               f"safe_actions: each one of {sorted(known)}")
+        _check(self.climb_m > 0 and self.max_plan_age_s > 0, "climb_m/max_plan_age_s: must be > 0")
+
+
+@dataclass(**_VALUE)
 class VehicleProfile:
     """A whole vehicle profile file."""
 
@@ -175,6 +200,7 @@ class VehicleProfile:
     multirotor_energy: MultirotorEnergyParams | None = None
     air: AirParams | None = None
     battery: BatteryParams | None = None  #: none: energy is reported, never checked
+    avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
     source: str = ""  #: the file it was read from
 
     def __post_init__(self) -> None:
@@ -236,10 +262,20 @@ class PlannerParams:
 
 @dataclass(**_VALUE)
 class ThreatParams:
-    """Threat assessment (eq. 12) and traffic-table settings."""
+    """Threat assessment (eq. 12 + time to closest approach) and traffic-table settings.
+
+    ``cid_threshold`` / ``warn_time_s`` left unset take the vehicle profile's ``[avoidance]``
+    values (a 1.5 m/s UGV among walkers and an 8 m/s copter among aircraft need different
+    horizons); a value here overrides the profile's.
+    """
 
     dt_s: float = 1.0  #: Δt of eq. 12
-    cid_threshold: float = 30.0  #: a track is a threat below this C_Id (and on a conflicting route)
+    cid_threshold: float | None = None  #: a track is a threat below this C_Id (and on a conflicting route)
+    #: V_Ob of eq. 12: "closing" = the obstacle's speed relative to the vehicle (the rate at which
+    #: the gap can close); "paper" = the obstacle's own speed, the paper's literal reading
+    cid_mode: Literal["closing", "paper"] = "closing"
+    #: also a threat when the predicted conflict with the route is this close in time (AVD_W_TIME, TCAS tau)
+    warn_time_s: float | None = None
     hold_s: float = 5.0  #: a threat level falls only after this long below its trigger
     track_expiry_s: float = 10.0
     max_plausible_speed_m_s: float = 350.0
@@ -248,10 +284,18 @@ class ThreatParams:
     track_position_tolerance_m: float = 100.0
     track_velocity_tolerance_m_s: float = 30.0
     track_reset_after: int = 3  #: consecutive rejections after which a track restarts from the latest report
-    traffic_radius_m: float = 30.0  #: safety radius given to a traffic track (ADS-B carries no size)
+    #: protected volume of an airborne ADS-B / Remote ID track (reports carry no size): a vertical
+    #: cylinder of this horizontal radius (ArduPilot Copter/Rover AVD_F_DIST_XY = 100 m) ...
+    traffic_radius_m: float = 100.0
+    traffic_half_height_m: float = 100.0  #: ... and this vertical half-height (AVD_F_DIST_Z = 100 m)
+    #: radius of a surface track (no altitude: a column at every height; walkers, cars)
+    surface_traffic_radius_m: float = 5.0
 
     def __post_init__(self) -> None:
-        _check(self.dt_s > 0 and self.cid_threshold > 0, "dt_s/cid_threshold: must be > 0")
+        _check(self.dt_s > 0 and (self.cid_threshold is None or self.cid_threshold > 0),
+               "dt_s/cid_threshold: must be > 0")
+        _check(self.cid_mode in ("closing", "paper"), "cid_mode: expected 'closing' or 'paper'")
+        _check(self.warn_time_s is None or self.warn_time_s >= 0, "warn_time_s: must be >= 0")
         _check(self.hold_s >= 0 and self.track_expiry_s > 0, "hold_s/track_expiry_s invalid")
         _check(self.max_plausible_speed_m_s > 0 and self.sensing_range_m > 0,
                "max_plausible_speed_m_s/sensing_range_m: must be > 0")
@@ -259,6 +303,22 @@ class ThreatParams:
                "track_position_tolerance_m/track_velocity_tolerance_m_s: must be >= 0")
         _check(self.track_reset_after >= 1 and self.traffic_radius_m > 0,
                "track_reset_after >= 1 and traffic_radius_m > 0 required")
+        _check(self.traffic_half_height_m > 0 and self.surface_traffic_radius_m > 0,
+               "traffic_half_height_m/surface_traffic_radius_m: must be > 0")
+
+    def for_vehicle(self, avoidance: "AvoidanceParams") -> "ThreatParams":
+        """These settings with the unset horizons taken from a vehicle's ``[avoidance]``."""
+        return dataclasses.replace(
+            self, cid_threshold=avoidance.cid_threshold if self.cid_threshold is None else self.cid_threshold,
+            warn_time_s=avoidance.warn_time_s if self.warn_time_s is None else self.warn_time_s)
+
+    @property
+    def cid_limit(self) -> float:
+        return 30.0 if self.cid_threshold is None else self.cid_threshold
+
+    @property
+    def warn_limit_s(self) -> float:
+        return 30.0 if self.warn_time_s is None else self.warn_time_s
 
 
 @dataclass(**_VALUE)
@@ -334,6 +394,50 @@ class LinkParams:
 
 
 @dataclass(**_VALUE)
+class CompanionParams:
+    """``[companion]``: the daemon as a service (docs/service.md). Command-line options override
+    these; relative paths are taken from the config file's directory."""
+
+    connect: str = ""  #: autopilot URL (tcp:HOST:PORT, udpin:..., /dev/ttyAMA0,921600)
+    dem: tuple[str, ...] = ()  #: DEM files
+    goal: str = ""  #: "LAT,LON" (or goal_from_mission)
+    goal_from_mission: bool = False  #: the operator's mission on the vehicle is the intent
+    vehicle: str = "ugv"
+    autopilot: Literal["auto", "ardupilot", "px4"] = "auto"  #: auto: from the heartbeat
+    obstacles: str = ""
+    margin_m: float = 2000.0
+    resolution_m: float = 0.0  #: 0: the DEM's native spacing
+    seed: int = 0
+    tick_s: float = 0.2
+    replan_interval_s: float = 2.0
+    max_time_s: float = 0.0  #: 0: no limit
+    arm_and_start: bool = False
+    dry_run: bool = False  #: plan, check, record; never write to the vehicle
+    events: str = ""  #: JSON-lines event file ("" = none)
+    state_dir: str = ""  #: "" = $STATE_DIRECTORY or ~/.local/state/gdgaco-mav
+    statustext: bool = True  #: tell the ground station (STATUSTEXT)
+    statustext_interval_s: float = 1.0
+    reconnect_initial_s: float = 0.5
+    reconnect_max_s: float = 30.0
+    reconnect_give_up_s: float = 0.0  #: 0: keep trying
+    position_interval_s: float = 10.0  #: position/progress events at most this often
+    energy_calibration: bool = True  #: feed BATTERY_STATUS/SYS_STATUS power into the RLS
+    energy_min_samples: int = 30  #: samples before a calibrated model is used
+    energy_forgetting: float = 0.995
+
+    def __post_init__(self) -> None:
+        _check(self.autopilot in ("auto", "ardupilot", "px4"), "autopilot: expected 'auto', 'ardupilot' or 'px4'")
+        _check(self.margin_m > 0 and self.resolution_m >= 0, "margin_m > 0 and resolution_m >= 0 required")
+        _check(self.tick_s > 0 and self.replan_interval_s > 0 and self.max_time_s >= 0,
+               "tick_s/replan_interval_s > 0 and max_time_s >= 0 required")
+        _check(0 < self.reconnect_initial_s <= self.reconnect_max_s, "need 0 < reconnect_initial_s <= reconnect_max_s")
+        _check(self.statustext_interval_s >= 0 and self.position_interval_s > 0 and self.reconnect_give_up_s >= 0,
+               "statustext_interval_s/reconnect_give_up_s >= 0 and position_interval_s > 0 required")
+        _check(self.energy_min_samples >= 2 and 0 < self.energy_forgetting <= 1,
+               "energy_min_samples >= 2 and energy_forgetting in (0, 1] required")
+
+
+@dataclass(**_VALUE)
 class Config:
     """``config/default.toml`` merged with an optional user file."""
 
@@ -341,6 +445,7 @@ class Config:
     threat: ThreatParams = field(default_factory=ThreatParams)
     link: LinkParams = field(default_factory=LinkParams)
     traffic: TrafficParams = field(default_factory=TrafficParams)
+    companion: CompanionParams = field(default_factory=CompanionParams)
     source: str = ""
 
 
@@ -487,6 +592,7 @@ def load_vehicle(name_or_path: str | os.PathLike[str]) -> VehicleProfile:
             raise ConfigError(f"--vehicle {text}: unknown vehicle (known: {', '.join(vehicle_names())})")
     prof = build(VehicleProfile, read_toml(path), f"{path}:")
     return dataclasses.replace(prof, source=str(path))
+
 
 def scenario_names() -> list[str]:
     """Names of the shipped example scenarios (``config/scenarios/*.toml``)."""

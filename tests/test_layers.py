@@ -1,6 +1,6 @@
 """The layer rule of docs/DESIGN: imports inside the package run one way only.
 
-geo/energy → world → plan/sim → mission → link → companion/experiments → cli/commands;
+geo/energy → world → plan/sim → mission → link → companion → experiments → cli/commands;
 ``config`` and ``errors`` sit below everything. A module may import its own layer and the
 layers below it, never one above. Checked statically (every import statement, including the
 ones inside functions), so a lazy import cannot hide a cycle.
@@ -24,7 +24,8 @@ RANK = {
     "plan": 3, "sim": 3.5,  # sim runs the planner in closed loop, so it sits just above plan
     "mission": 4,
     "link": 5,
-    "companion": 6, "experiments": 6,
+    "companion": 6,
+    "experiments": 6.5,  # composes the daemon's policy with a simulated vehicle (DESIGN.md "One policy")
     "commands": 7, "cli": 7,
 }
 

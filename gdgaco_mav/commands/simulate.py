@@ -1,4 +1,9 @@
-"""``gdgaco-mav simulate``: closed-loop runs of a scenario (plan → move → sense → re-plan)."""
+"""``gdgaco-mav simulate``: the daemon's policy flying a simulated vehicle through a scenario.
+
+Each run is :func:`gdgaco_mav.experiments.flight.fly`: the companion daemon's own decisions
+(assess, re-plan in its worker, re-check, upload, safe action, resume) against a simulated
+vehicle and traffic feed, so the figures printed are the product's.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +14,17 @@ import sys
 
 from gdgaco_mav.commands._args import integer
 
+PLANNER_CHOICES = ("gdgaco", "astar", "maco", "mga", "fa", "gwo")
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "simulate", help="run the closed loop on a scenario file",
-        description="Run the closed loop of a scenario (docs/scenarios.md): plan, follow the route, sense "
-                    "moving obstacles, re-plan on threats. Simulated time; every run seeded.")
+        "simulate", help="fly a scenario through the daemon's policy",
+        description="Fly a scenario (docs/scenarios.md) through the companion daemon's policy against a "
+                    "simulated vehicle and traffic: plan, upload, sense, assess, re-plan, safe action. "
+                    "Simulated time; every run seeded.")
     p.add_argument("--scenario", required=True, metavar="FILE", help="scenario TOML file")
-    p.add_argument("--planner", choices=("gdgaco", "astar"), help="planner (default: the scenario's)")
+    p.add_argument("--planner", choices=PLANNER_CHOICES, help="planner (default: the scenario's)")
     p.add_argument("--runs", type=integer(1), default=1, metavar="N", help="number of runs (seeds seed..seed+N-1)")
     p.add_argument("--seed", type=integer(0), metavar="N", help="seed of the first run (default: the scenario's)")
     p.add_argument("--no-replan", action="store_true", help="fly the first plan open loop (baseline)")
@@ -29,7 +37,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from gdgaco_mav.errors import NoPathError
-    from gdgaco_mav.sim.closed_loop import run_closed_loop
+    from gdgaco_mav.experiments.flight import fly
     from gdgaco_mav.sim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
@@ -38,8 +46,8 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for i in range(args.runs):
         world = sc.materialise(seed=base + i, terrain=terrain)
-        res = run_closed_loop(world, planner=args.planner, seed=base + i, run=i,
-                              replanning=False if args.no_replan else None, sensing=args.sensing)
+        res = fly(world, planner=args.planner, seed=base + i, run=i,
+                  replanning=False if args.no_replan else None, sensing=args.sensing)
         results.append(res)
         m = res.metrics
         if args.json:
@@ -63,11 +71,11 @@ def _print_table(ms, name: str) -> None:
     out.write(f"scenario {name}: {len(ms)} run(s), planner {ms[0].planner}, "
               f"re-planning {'on' if ms[0].replanning else 'off'}\n")
     out.write(f"{'run':>3} {'seed':>5} {'goal':>4} {'length_m':>9} {'energy_kJ':>9} {'min_sep_m':>9} "
-              f"{'coll':>4} {'replans':>7} {'plan_s':>7} {'time_s':>8}  status\n")
+              f"{'coll':>4} {'replans':>7} {'actions':>7} {'plan_s':>7} {'time_s':>8}  status\n")
     for m in ms:
         out.write(f"{m.run:>3} {m.seed:>5} {'yes' if m.reached_goal else 'no':>4} {m.executed_length_m:>9.1f} "
                   f"{m.energy_j / 1000:>9.1f} {m.min_separation_m:>9.2f} {m.collisions:>4} "
-                  f"{m.replans:>3}/{m.replans + m.failed_replans:<3} {m.planning_time_s:>7.3f} "
+                  f"{m.replans:>3}/{m.replans + m.failed_replans:<3} {m.safe_actions:>7} {m.planning_time_s:>7.3f} "
                   f"{m.mission_time_s:>8.1f}  {m.status}\n")
     if len(ms) > 1:
         reached = sum(m.reached_goal for m in ms)

@@ -1,49 +1,63 @@
-"""The companion daemon's decisions: a pure, clock-injected state machine.
+"""The companion's decisions — the one policy: a pure, clock-injected state machine.
 
-``IDLE → PLANNING → UPLOADING → MONITORING → (REPLANNING → UPLOADING → MONITORING)* → DONE``,
-with ``HOLD`` when something is unsafe. :meth:`Daemon.step` takes the time, the vehicle's state
-(a :class:`~gdgaco_mav.link.telemetry.VehicleState`) and the traffic tracks (constant-velocity
-:class:`~gdgaco_mav.world.obstacles.MovingObstacle` values, e.g. ``TrafficTable.obstacles(now_s)``)
-in the local frame, and returns the actions to carry out (:class:`Upload`). No sockets, no clock,
-no sleeping: the runner (:mod:`gdgaco_mav.companion.runner`) does the I/O and reports each
-upload's result back with :meth:`Daemon.upload_done`.
+``IDLE → PLANNING → UPLOADING → MONITORING → (REPLANNING → UPLOADING → MONITORING)* → DONE``, with
+``ACTION`` (a safe action: brake / loiter / climb / descend / RTL / land, rover hold) when the
+mission on the vehicle is about to conflict with traffic and no checked re-route is on the
+vehicle. :meth:`Daemon.step` takes the time, the vehicle's state (a
+:class:`~gdgaco_mav.link.telemetry.VehicleState`) and the traffic (constant-velocity
+:class:`~gdgaco_mav.world.obstacles.MovingObstacle` values) in the local frame and returns what
+to do (:class:`Upload`, :class:`SafeAction`, :class:`Resume`). Two drivers carry that out: the
+MAVLink runner (:mod:`gdgaco_mav.companion.runner`) and the simulated vehicle of
+:mod:`gdgaco_mav.experiments.flight` (``gdgaco-mav simulate``, the encounter suite, the
+experiments) — no other sense → assess → act loop exists.
 
-Each tick in MONITORING (and HOLD):
+Every tick (any state but DONE):
 
-1. DONE when the vehicle reported the mission's last route item reached after our upload (or is
-   within ``arrive_radius_m`` of the goal);
-2. the tracks within ``sensing_range_m`` are assessed against the remaining route (the vehicle's
-   position, then the route items from the current one, timed at cruise speed from now):
-   :func:`gdgaco_mav.world.threat.assess_all` + :class:`~gdgaco_mav.world.threat.ThreatMonitor`.
-   A track is a HIGH threat when its C_Id is below ``cid_threshold`` AND the remaining route is
-   predicted to pass within its safety radius; a low C_Id with a clear route is only logged;
-3. on a HIGH threat (at most every ``min_interval_s``): REPLANNING — the planner re-plans from the
-   current position (warm-started), the daemon checks its candidates itself (:meth:`Daemon.check`:
-   terrain/obstacle clearance of its segments, and no predicted contact with any current track)
-   and only then UPLOADING it. A candidate that is missing or fails a check is never uploaded:
-   HOLD, the current mission is kept, and the re-plan is retried while the threat lasts.
+1. **assess** the tracks within ``sensing_range_m`` against the remaining route of the mission on
+   the vehicle (:func:`gdgaco_mav.world.threat.assess_all`, held by a
+   :class:`~gdgaco_mav.world.threat.ThreatMonitor`): HIGH when the route is predicted to pass
+   inside a track's protected volume and either C_Id (eq. 12, closing speed) is below the
+   threshold or the conflict is within ``warn_time_s`` — also while a plan or an upload is in
+   progress;
+2. **poll the planner worker** (:mod:`gdgaco_mav.companion.worker`, never planning inside the
+   tick): an answer is used only if it belongs to the request still awaited and is younger than
+   ``max_plan_age_s``; each candidate is re-checked against the traffic of *this* moment, flown
+   from where the vehicle is *now* (:meth:`Daemon.check`), and the first that passes is uploaded;
+3. on a HIGH threat, **request a re-plan** from the current position (at most every
+   ``min_interval_s``);
+4. when a HIGH conflict of the mission on the vehicle is ``action_time_s`` away or closer and no
+   checked re-route has been uploaded, take the **safe action**: the first of the profile's
+   ``safe_actions`` whose stationary prediction (over ``warn_time_s``) is clear of every track,
+   else the one with the largest margin; re-chosen each tick while it lasts. **Resume** (AUTO on
+   the mission on the vehicle) once no track is HIGH any more (after ``hold_s``), or when a
+   checked re-route has been uploaded;
+5. a failed upload is retried after ``upload_retry_s`` — after re-checking the route against the
+   traffic of that moment (a route that no longer passes is dropped and a re-plan requested).
 
-An upload that fails is repeated with the whole mission (a failed ArduPilot upload is not rolled
-back), at most every ``upload_retry_s``.
+DONE when the vehicle reported the mission's last route item reached after our upload (or is
+within ``arrive_radius_m`` of the goal). Every action is logged with its reason.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from gdgaco_mav.config import ThreatParams
+from gdgaco_mav.companion.events import EventSink, null_sink
+from gdgaco_mav.companion.worker import InlineWorker, PlanAnswer, PlanRequest
+from gdgaco_mav.config import AvoidanceParams, ThreatParams
 from gdgaco_mav.link.telemetry import VehicleState
 from gdgaco_mav.mission.mission import Mission
-from gdgaco_mav.sim.replan import route_margin_m
+from gdgaco_mav.plan.termination import Termination
 from gdgaco_mav.world.obstacles import MovingObstacle
-from gdgaco_mav.world.threat import ThreatLevel, ThreatMonitor, assess_all
+from gdgaco_mav.world.threat import Assessment, ThreatLevel, ThreatMonitor, assess, assess_all
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +68,7 @@ class DaemonState(str, enum.Enum):
     UPLOADING = "uploading"
     MONITORING = "monitoring"
     REPLANNING = "replanning"
-    HOLD = "hold"
+    ACTION = "action"
     DONE = "done"
 
 
@@ -66,9 +80,10 @@ class Candidate:
     route_xyz_m: np.ndarray  #: (k, 3): the vehicle's position when planned, then each route item
     route_t_s: np.ndarray  #: (k,) predicted arrival times (the daemon's clock)
     route_seqs: tuple[int, ...]  #: mission seq of route points 1..k-1 (point 0 is where it was)
-    clearance_ok: bool  #: terrain and obstacle clearance of every segment (``path_to_waypoints(...).safe``)
+    clearance_ok: bool  #: terrain and obstacle clearance of every segment (the validity checker's verdict)
     problems: tuple[str, ...] = ()
     speed_m_s: float
+    planned_from_t_s: float | None = None  #: the request's time (None: route_t_s[0])
 
     def __post_init__(self) -> None:
         if len(self.route_xyz_m) < 2 or len(self.route_seqs) != len(self.route_xyz_m) - 1:
@@ -87,11 +102,13 @@ class Candidate:
 class Planner(Protocol):
     """What the daemon asks of a planner (:class:`gdgaco_mav.companion.planning.RoutePlanner`)."""
 
-    def initial(self, now_s: float, position_xyz: np.ndarray, tracks: Sequence[MovingObstacle]) -> Candidate | None:
+    def initial(self, now_s: float, position_xyz: np.ndarray, tracks: Sequence[MovingObstacle], *,
+                termination: Termination | None = None) -> Candidate | None:
         ...
 
     def replan(self, now_s: float, position_xyz: np.ndarray, remaining_xyz_m: np.ndarray,
-               remaining_t_s: np.ndarray, tracks: Sequence[MovingObstacle]) -> Sequence[Candidate]:
+               remaining_t_s: np.ndarray, tracks: Sequence[MovingObstacle], *,
+               termination: Termination | None = None) -> Sequence[Candidate]:
         """Candidates best first (the daemon uploads the first that passes its checks); empty: none."""
         ...
 
@@ -106,43 +123,96 @@ class Upload:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class SafeAction:
+    """Leave the mission now: ``kind`` in brake, loiter, climb, descend, rtl, land, hold."""
+
+    kind: str
+    reason: str
+    target_xyz_m: tuple[float, float, float] | None = None  #: climb/descend: where to hold (local frame)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Resume:
+    """Continue the mission on the vehicle (AUTO) from its current item."""
+
+    reason: str
+
+
+Action = Upload | SafeAction | Resume
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class DaemonParams:
     threat: ThreatParams = field(default_factory=ThreatParams)
+    avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
     vehicle_radius_m: float = 0.5
     clearance_m: float = 10.0
-    min_interval_s: float = 2.0  #: no new re-plan sooner than this after the last attempt
-    upload_retry_s: float = 1.0  #: a failed upload is repeated after this
+    min_interval_s: float = 2.0  #: no new re-plan request sooner than this after the last one
+    upload_retry_s: float = 1.0  #: a failed upload is repeated (after a re-check) after this
     arrive_radius_m: float = 5.0  #: horizontally this close to the goal counts as arrived
+    replanning: bool = True  #: False: fly the first mission open loop (the baseline of the figures)
+    is_air: bool = True
+    min_agl_m: float = 0.0  #: a descend action keeps at least this above the ground
+
+    @property
+    def effective_threat(self) -> ThreatParams:
+        return self.threat.for_vehicle(self.avoidance)
 
 
 @dataclass(slots=True)
 class Counters:
     replans_uploaded: int = 0
-    replans_rejected: int = 0  #: no candidate, or one that failed its checks (→ HOLD)
+    replans_rejected: int = 0  #: answers with no candidate passing the checks
+    replans_requested: int = 0
+    stale_answers: int = 0
     uploads_failed: int = 0
     high_ticks: int = 0
+    actions: int = 0  #: safe actions taken (each change of kind counts)
+    plan_time_s: list[float] = field(default_factory=list)
 
 
 class Daemon:
-    """The state machine (see the module docstring). Positions in the local frame of ``to_local``."""
+    """The policy (see the module docstring). Positions in the local frame of ``to_local``.
+
+    ``worker``: where plans run (:class:`~gdgaco_mav.companion.worker.InlineWorker` by default,
+    a :class:`~gdgaco_mav.companion.worker.ThreadWorker` in the runner). ``checker``: a
+    :class:`~gdgaco_mav.plan.validity.ValidityChecker` on the source terrain and static obstacles,
+    used to re-check a candidate flown from the current position before every upload.
+    """
 
     def __init__(self, planner: Planner, *, to_local, goal_xy: tuple[float, float],
-                 params: DaemonParams | None = None) -> None:
+                 params: DaemonParams | None = None, worker: Any = None, checker: Any = None,
+                 energy_check: Any = None) -> None:
         self.planner = planner
         self.to_local = to_local  #: (lat_deg, lon_deg, alt_amsl_m) -> (x, y, z)
         self.goal_xy = goal_xy
         self.p = params or DaemonParams()
+        self.threat = self.p.effective_threat
+        self.worker = worker if worker is not None else InlineWorker()
+        self.checker = checker
+        self.energy_check = energy_check  #: (candidate, route_xyz, VehicleState) -> reason ("" = ok)
         self.state = DaemonState.IDLE
-        self.monitor = ThreatMonitor(self.p.threat)
+        self.monitor = ThreatMonitor(self.threat)
         self.active: Candidate | None = None  #: the mission on the vehicle (verified)
         self.pending: Candidate | None = None  #: being uploaded
         self.counters = Counters()
-        self.hold_reason = ""
+        self.action: SafeAction | None = None  #: the safe action in force
+        self.last_assessments: list[Assessment] = []
+        self.events: list[tuple[float, str, str]] = []  #: (t, what, reason): every decision that acts
+        #: the event record (companion/events.py, docs/events.md): each decision also goes here
+        self.sink: EventSink = null_sink
         self._pending_reason = ""
-        self._last_replan_s = -math.inf
+        self._request: PlanRequest | None = None
+        self._next_id = 0
+        self._last_request_s = -math.inf
         self._last_upload_s = -math.inf
         self._upload_outstanding = False
         self._reached_at_upload: int | None = None
+        self._resume_after_upload = False
+
+    @property
+    def hold_reason(self) -> str:
+        return self.action.reason if self.action else ""
 
     # --- helpers ------------------------------------------------------------------------
     def position(self, vs: VehicleState) -> np.ndarray | None:
@@ -153,13 +223,24 @@ class Daemon:
 
     def sensed(self, pos: np.ndarray, tracks: Sequence[MovingObstacle], now_s: float) -> list[MovingObstacle]:
         """The tracks within ``sensing_range_m`` of the vehicle (far predictions are not planned around)."""
-        rng = self.p.threat.sensing_range_m
+        rng = self.threat.sensing_range_m
         return [o for o in tracks
                 if float(o.signed_distance_at(now_s, pos[0], pos[1], pos[2])) - self.p.vehicle_radius_m <= rng]
 
+    def _timed(self, now_s: float, pts: np.ndarray, speed_m_s: float) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(pts, dtype=float)
+        step = np.diff(p, axis=0)
+        d = np.linalg.norm(step, axis=1)
+        if self.checker is not None:  # the one timing model (multirotor climb/descent rates)
+            d = np.array([self.checker.duration_s(float(np.hypot(s[0], s[1])), float(s[2]), float(n))
+                          for s, n in zip(step, d)]) * speed_m_s
+        t = now_s + np.concatenate([[0.0], np.cumsum(d)]) / speed_m_s
+        keep = np.concatenate([[True], np.diff(t) > 1e-9])
+        return p[keep], t[keep]
+
     def remaining_route(self, now_s: float, pos: np.ndarray, vs: VehicleState) -> tuple[np.ndarray, np.ndarray]:
         """The vehicle's position then the active mission's route items from the current one, timed
-        at cruise speed from ``now_s``."""
+        at cruise speed from ``now_s`` (what the vehicle flies if it goes on, or resumes, now)."""
         c = self.active
         assert c is not None
         seq = vs.mission_seq
@@ -168,101 +249,291 @@ class Daemon:
         pts = [pos] + [c.route_xyz_m[i + 1] for i, s in enumerate(c.route_seqs) if s >= seq]
         if len(pts) == 1:
             pts.append(c.route_xyz_m[-1])
-        p = np.asarray(pts, dtype=float)
-        d = np.linalg.norm(np.diff(p, axis=0), axis=1)
-        t = now_s + np.concatenate([[0.0], np.cumsum(d)]) / c.speed_m_s
-        keep = np.concatenate([[True], np.diff(t) > 1e-9])
-        return p[keep], t[keep]
+        return self._timed(now_s, np.asarray(pts), c.speed_m_s)
 
-    def check(self, c: Candidate, now_s: float, pos: np.ndarray, tracks: Sequence[MovingObstacle]) -> str:
-        """Why ``c`` must not be uploaded ("" when it passes): clearance of its segments, and no
-        predicted contact (miss below the radii) with any current track along its timed route."""
+    def _assess(self, now_s: float, pos: np.ndarray, vel: np.ndarray, route_p: np.ndarray, route_t: np.ndarray,
+                tracks: Sequence[MovingObstacle], *, params: ThreatParams | None = None) -> list[Assessment]:
+        return assess_all(tracks, now_s, pos, vel, route_p, route_t, params=params or self.threat,
+                          vehicle_radius_m=self.p.vehicle_radius_m, clearance_m=self.p.clearance_m)
+
+    def check(self, c: Candidate, now_s: float, pos: np.ndarray, tracks: Sequence[MovingObstacle],
+              vs: VehicleState | None = None, *, from_position: bool = True) -> str:
+        """Why ``c`` must not be uploaded now ("" when it passes): its own clearance verdict; then,
+        flown from ``pos`` now (to its first new item and on), no predicted conflict with any
+        current track and (with a checker) terrain and static clearance; energy when checked.
+        ``from_position=False`` (the first mission, the vehicle on the ground): flown from the
+        candidate's own first point (the take-off climbs to it)."""
         if not c.clearance_ok:
             return "fails its clearance checks: " + (c.problems[0] if c.problems else "unsafe segment")
+        start = pos if from_position else c.route_xyz_m[0]
+        route_p, route_t = self._timed(now_s, np.vstack([start, c.route_xyz_m[1:]]), c.speed_m_s)
+        if len(route_p) < 2:
+            return "empty route"
         if tracks:
-            margin = route_margin_m(c.route_xyz_m, c.route_t_s, now_s, pos, list(tracks), threat=self.p.threat,
-                                    vehicle_radius_m=self.p.vehicle_radius_m, clearance_m=self.p.clearance_m)
-            if margin <= -self.p.clearance_m:  # margin = miss − (radii + clearance): contact below −clearance
-                return f"predicted contact with traffic (margin {margin:.1f} m)"
-            if margin < 0:
-                log.warning("candidate passes within the clearance of traffic (margin %.1f m)", margin)
+            vel = (route_p[1] - route_p[0]) / max(route_t[1] - route_t[0], 1e-9)
+            every = dataclasses.replace(self.threat, cid_threshold=math.inf, sensing_range_m=math.inf)
+            worst = [a for a in self._assess(now_s, pos, vel, route_p, route_t, tracks, params=every)
+                     if a.route_conflict]
+            if worst:
+                a = min(worst, key=lambda a: a.miss_m - a.safety_radius_m)
+                return (f"conflict with {a.obstacle_id} in {a.time_to_conflict_s:.0f} s "
+                        f"(passes {a.miss_m:.0f} m, protected {a.safety_radius_m:.0f} m)")
+        if self.checker is not None:
+            rc = self.checker.check_route(route_p, start_time_s=now_s)
+            if not rc.safe:
+                return rc.problems[0]
+        if self.energy_check is not None and vs is not None:
+            why = self.energy_check(c, route_p, vs)
+            if why:
+                return why
         return ""
 
-    def _hold(self, reason: str) -> None:
-        if self.state != DaemonState.HOLD or reason != self.hold_reason:
-            log.warning("HOLD: %s", reason)
-        self.state = DaemonState.HOLD
-        self.hold_reason = reason
+    def _event(self, now_s: float, what: str, reason: str) -> None:
+        self.events.append((now_s, what, reason))
+        if what.startswith("action:") or what == "resume":  # the runner records uploads itself
+            self.sink("action", action=what.partition(":")[2] or what, reason=reason, daemon_t=now_s)
+        elif what in ("replan_rejected", "retry_dropped", "initial_rejected"):
+            self.sink("check", ok=False, what=what, reason=reason, daemon_t=now_s)
+            self.sink("hold", reason=f"{what.replace('_', ' ')}: {reason}", daemon_t=now_s)
 
-    def _upload(self, now_s: float, c: Candidate, reason: str) -> list[Upload]:
+    def _upload(self, now_s: float, c: Candidate, reason: str) -> list[Action]:
         self.pending = c
         self._pending_reason = reason
         self._upload_outstanding = True
         self._last_upload_s = now_s
         self.state = DaemonState.UPLOADING
-        log.info("uploading %d items (%s), then current item %d", len(c.mission.items), reason, c.first_seq)
+        log.info("t=%.1f s: uploading %d items (%s), then current item %d", now_s, len(c.mission.items), reason,
+                 c.first_seq)
+        self._event(now_s, "upload", reason)
         return [Upload(mission=c.mission, first_seq=c.first_seq, reason=reason)]
 
+    def _submit(self, now_s: float, kind: str, pos: np.ndarray, sensed: list[MovingObstacle],
+                rest: tuple[np.ndarray, np.ndarray] | None, ids: tuple[str, ...] = ()) -> None:
+        self._next_id += 1
+        req = PlanRequest(id=self._next_id, kind=kind, t_s=now_s, position_xyz_m=pos.copy(), threat_ids=ids)
+        self._request = req
+        self._last_request_s = now_s
+        planner = self.planner
+        tracks = list(sensed)
+        if kind == "initial":
+            def job(term: Termination) -> tuple:
+                c = planner.initial(now_s, pos.copy(), tracks, termination=term)
+                return () if c is None else (c,)
+        else:
+            assert rest is not None
+            rest_p, rest_t = rest[0].copy(), rest[1].copy()
+
+            def job(term: Termination) -> tuple:
+                return tuple(planner.replan(now_s, pos.copy(), rest_p, rest_t, tracks, termination=term))
+        self.counters.replans_requested += kind == "replan"
+        self.worker.submit(req, job)
+
+    def _take(self, answer: PlanAnswer, now_s: float) -> PlanAnswer | None:
+        """The answer if it is the one awaited and fresh (else counted and dropped)."""
+        req = self._request
+        if req is None or answer.request.id != req.id:
+            self.counters.stale_answers += 1
+            return None
+        self._request = None
+        if now_s - req.t_s > self.p.avoidance.max_plan_age_s:
+            self.counters.stale_answers += 1
+            log.warning("t=%.1f s: plan %d from t=%.1f s is %.1f s old (> %.1f s): dropped", now_s, req.id, req.t_s,
+                        now_s - req.t_s, self.p.avoidance.max_plan_age_s)
+            return None
+        return answer
+
     # --- the step ------------------------------------------------------------------------
-    def step(self, now_s: float, vs: VehicleState, tracks: Sequence[MovingObstacle]) -> list[Upload]:
+    def step(self, now_s: float, vs: VehicleState, tracks: Sequence[MovingObstacle]) -> list[Action]:
         """One tick: the actions to carry out now (see the module docstring)."""
         if self.state == DaemonState.DONE:
             return []
         pos = self.position(vs)
         if pos is None:
             return []  # no position yet (or lost): nothing to decide on
-        if self.state == DaemonState.UPLOADING:
-            if self._upload_outstanding or now_s - self._last_upload_s < self.p.upload_retry_s:
-                return []
-            assert self.pending is not None
-            log.warning("re-uploading the whole mission after a failed upload")
-            return self._upload(now_s, self.pending, "retry")
         sensed = self.sensed(pos, tracks, now_s)
-        if self.active is None:  # IDLE, or HOLD without any mission yet
-            if now_s - self._last_replan_s < self.p.min_interval_s:
-                return []
-            self.state = DaemonState.PLANNING
-            self._last_replan_s = now_s
-            c = self.planner.initial(now_s, pos, sensed)
-            why = "no path to the goal" if c is None else self.check(c, now_s, pos, sensed)
-            if why:
-                self._hold(f"initial plan: {why}")
-                return []
-            return self._upload(now_s, c, "initial")
+        answer = self.worker.poll()
+        if answer is not None:
+            answer = self._take(answer, now_s)
+        elif self._request is not None and now_s - self._request.t_s > self.p.avoidance.max_plan_age_s:
+            log.warning("t=%.1f s: plan %d still running after %.1f s: cancelled", now_s, self._request.id,
+                        now_s - self._request.t_s)
+            self.worker.cancel()
+            self.counters.stale_answers += 1
+            self._request = None
+        if self.active is None:
+            return self._step_initial(now_s, pos, vs, sensed, answer)
         if self._arrived(pos, vs):
-            log.info("DONE: the vehicle reached the end of the mission")
+            log.info("t=%.1f s: DONE: the vehicle reached the end of the mission", now_s)
             self.state = DaemonState.DONE
+            self.worker.cancel()
             return []
         rest_p, rest_t = self.remaining_route(now_s, pos, vs)
         vel = (rest_p[1] - rest_p[0]) / max(rest_t[1] - rest_t[0], 1e-9) if len(rest_p) > 1 else np.zeros(3)
-        raw = assess_all(sensed, now_s, pos, vel, rest_p, rest_t, params=self.p.threat,
-                         vehicle_radius_m=self.p.vehicle_radius_m, clearance_m=self.p.clearance_m)
-        held = self.monitor.update(raw, now_s)
+        held = self.monitor.update(self._assess(now_s, pos, vel, rest_p, rest_t, sensed), now_s)
+        self.last_assessments = held
         high = [a for a in held if a.act]
-        for a in held:
-            if a.raw_level == ThreatLevel.LOW:
-                log.debug("%s: C_Id %.1f below threshold, route clear (miss %.0f m)", a.obstacle_id, a.cid, a.miss_m)
-        if not high:
-            if self.state == DaemonState.HOLD:
-                log.info("threat over: back to MONITORING with the current mission")
+        out: list[Action] = []
+        if not self.p.replanning:
+            if self.state not in (DaemonState.UPLOADING,):
+                self.state = DaemonState.MONITORING
+            return out
+        if high:
+            self.counters.high_ticks += 1
+        # 2. an answer from the worker: check against the traffic of now, upload the first that passes
+        if answer is not None and not self._upload_outstanding:
+            self.counters.plan_time_s.append(now_s - answer.request.t_s)
+            for c in answer.candidates:
+                why = self.check(c, now_s, pos, sensed, vs)
+                if not why:
+                    self._resume_after_upload = self.action is not None
+                    return out + self._upload(now_s, c, "replan")
+                log.info("t=%.1f s: re-plan candidate rejected: %s", now_s, why)
+            if answer.request.kind == "replan":
+                self.counters.replans_rejected += 1
+                reason = answer.error or ("no route from the planner" if not answer.candidates else why)
+                log.warning("t=%.1f s: re-plan around %s not uploaded: %s", now_s, ", ".join(answer.request.threat_ids),
+                            reason)
+                self._event(now_s, "replan_rejected", reason)
+        # 5. a failed upload: re-check, then retry (or drop it and ask again)
+        if self.state == DaemonState.UPLOADING and not self._upload_outstanding:
+            if now_s - self._last_upload_s >= self.p.upload_retry_s:
+                assert self.pending is not None
+                why = self.check(self.pending, now_s, pos, sensed, vs)
+                if not why:
+                    log.warning("t=%.1f s: re-uploading the whole mission after a failed upload", now_s)
+                    return out + self._upload(now_s, self.pending, "retry")
+                log.warning("t=%.1f s: failed upload not retried: %s; re-planning", now_s, why)
+                self._event(now_s, "retry_dropped", why)
+                self.pending = None
+                self.state = DaemonState.ACTION if self.action else DaemonState.MONITORING
+                self._last_request_s = -math.inf
+        # 3. re-plan on a HIGH threat (the worker plans; this tick goes on)
+        busy = self._request is not None or self._upload_outstanding
+        if high and not busy and now_s - self._last_request_s >= self.p.min_interval_s:
+            ids = tuple(a.obstacle_id for a in high)
+            a0 = min(high, key=lambda a: a.time_to_conflict_s)
+            log.info("t=%.1f s: HIGH threat from %s (C_Id %.1f, conflict in %.1f s, passes %.0f m of %.0f m): "
+                     "re-planning", now_s, ", ".join(ids), a0.cid, a0.time_to_conflict_s, a0.miss_m,
+                     a0.safety_radius_m)
+            self._submit(now_s, "replan", pos, sensed, (rest_p, rest_t), ids)
+            if self.state in (DaemonState.MONITORING, DaemonState.REPLANNING):
+                self.state = DaemonState.REPLANNING
+        # 4. the safe action, or resuming
+        out += self._safe_action(now_s, pos, vs, sensed, held, high)
+        if self.state == DaemonState.REPLANNING and self._request is None and not high:
             self.state = DaemonState.MONITORING
+        return out
+
+    def _step_initial(self, now_s: float, pos: np.ndarray, vs: VehicleState, sensed: list[MovingObstacle],
+                      answer: PlanAnswer | None) -> list[Action]:
+        if self._upload_outstanding:
             return []
-        self.counters.high_ticks += 1
-        if now_s - self._last_replan_s < self.p.min_interval_s:
-            return []
-        self._last_replan_s = now_s
-        self.state = DaemonState.REPLANNING
-        ids = ", ".join(a.obstacle_id for a in high)
-        log.info("HIGH threat from %s (C_Id %.1f, miss %.0f m): re-planning", ids, high[0].cid, high[0].miss_m)
-        why = "no re-plan adopted by the planner"
-        for c in self.planner.replan(now_s, pos, rest_p, rest_t, sensed):
-            why = self.check(c, now_s, pos, sensed)
+        if self.state == DaemonState.UPLOADING and self.pending is not None:
+            if now_s - self._last_upload_s < self.p.upload_retry_s:
+                return []
+            why = self.check(self.pending, now_s, pos, sensed, vs, from_position=False)
             if not why:
-                return self._upload(now_s, c, "replan")
-            log.info("re-plan candidate rejected: %s", why)
-        self.counters.replans_rejected += 1
-        self._hold(f"re-plan around {ids}: {why}; keeping the current mission")
+                return self._upload(now_s, self.pending, "retry")
+            log.warning("t=%.1f s: failed initial upload not retried: %s", now_s, why)
+            self.pending = None
+        if answer is not None:
+            why = "no path to the goal" if not answer.candidates else ""
+            for c in answer.candidates:
+                why = self.check(c, now_s, pos, sensed, vs, from_position=False)
+                if not why:
+                    return self._upload(now_s, c, "initial")
+            log.warning("t=%.1f s: initial plan not uploaded: %s", now_s, answer.error or why)
+            self._event(now_s, "initial_rejected", answer.error or why)
+        if self._request is None and now_s - self._last_request_s >= self.p.min_interval_s:
+            self.state = DaemonState.PLANNING
+            self._submit(now_s, "initial", pos, sensed, None)
         return []
+
+    # --- the safe action -------------------------------------------------------------------
+    def _action_targets(self, pos: np.ndarray, vs: VehicleState) -> list[tuple[str, np.ndarray | None]]:
+        out = []
+        for kind in self.p.avoidance.safe_actions:
+            if kind in ("climb", "descend"):
+                if not self.p.is_air:
+                    continue
+                dz = self.p.avoidance.climb_m * (1 if kind == "climb" else -1)
+                q = pos + np.array([0.0, 0.0, dz])
+                if kind == "descend" and self.checker is not None:
+                    ground = float(self.checker.terrain.height_at(q[0], q[1]))
+                    if q[2] - ground < self.p.min_agl_m:
+                        continue
+                out.append((kind, q))
+            elif kind in ("brake", "loiter", "hold"):
+                out.append((kind, pos.copy()))
+            else:  # rtl / land: leave the geometry to the autopilot; judged where the vehicle is
+                out.append((kind, None))
+        return out
+
+    def _stationary_margin(self, now_s: float, q: np.ndarray, sensed: list[MovingObstacle]) -> float:
+        """Least (miss − protected radius) of a vehicle held at ``q`` over ``warn_time_s`` (inf: clear)."""
+        horizon = max(self.threat.warn_limit_s, self.p.avoidance.action_time_s, 1.0)
+        every = dataclasses.replace(self.threat, cid_threshold=math.inf, sensing_range_m=math.inf)
+        p = np.vstack([q, q])
+        t = np.array([now_s, now_s + horizon])
+        margin = math.inf
+        for a in self._assess(now_s, q, np.zeros(3), p, t, sensed, params=every):
+            if a.route_conflict:
+                margin = min(margin, a.miss_m - a.safety_radius_m)
+        return margin
+
+    def _choose_action(self, now_s: float, pos: np.ndarray, vs: VehicleState,
+                       sensed: list[MovingObstacle]) -> tuple[str, np.ndarray | None, float]:
+        best: tuple[str, np.ndarray | None, float] | None = None
+        for kind, q in self._action_targets(pos, vs):
+            m = self._stationary_margin(now_s, pos if q is None else q, sensed)
+            if math.isinf(m):
+                return kind, q, m
+            if best is None or m > best[2]:
+                best = (kind, q, m)
+        if best is None:
+            return ("brake" if self.p.is_air else "hold"), None, -math.inf
+        return best
+
+    def _safe_action(self, now_s: float, pos: np.ndarray, vs: VehicleState, sensed: list[MovingObstacle],
+                     held: list[Assessment], high: list[Assessment]) -> list[Action]:
+        soon = [a for a in high if a.time_to_conflict_s <= self.p.avoidance.action_time_s]
+        if self.action is None:
+            if not soon:
+                return []
+            kind, q, margin = self._choose_action(now_s, pos, vs, sensed)
+            a0 = min(soon, key=lambda a: a.time_to_conflict_s)
+            reason = (f"conflict with {a0.obstacle_id} in {a0.time_to_conflict_s:.1f} s (route passes "
+                      f"{a0.miss_m:.0f} m, protected {a0.safety_radius_m:.0f} m) and no checked re-route on the "
+                      f"vehicle; held position {'clear' if math.isinf(margin) else f'margin {margin:.0f} m'}")
+            return self._act(now_s, kind, q, reason)
+        # in force: resume when the threat has passed, or re-choose when the held position is threatened
+        if self._resume_after_upload and not self._upload_outstanding and self.pending is None and not high:
+            return self._resume(now_s, "a checked re-route is on the vehicle")
+        if not any(a.level == ThreatLevel.HIGH for a in held) and not self._upload_outstanding:
+            return self._resume(now_s, "threat passed: the remaining mission is clear")
+        kind, q, margin = self._choose_action(now_s, pos, vs, sensed)
+        if kind != self.action.kind and not math.isinf(self._stationary_margin(
+                now_s, np.asarray(self.action.target_xyz_m) if self.action.target_xyz_m else pos, sensed)):
+            return self._act(now_s, kind, q, f"held position threatened; {kind} predicted "
+                                              f"{'clear' if math.isinf(margin) else f'margin {margin:.0f} m'}")
+        return []
+
+    def _act(self, now_s: float, kind: str, q: np.ndarray | None, reason: str) -> list[Action]:
+        self.action = SafeAction(kind=kind, reason=reason,
+                                 target_xyz_m=None if q is None else (float(q[0]), float(q[1]), float(q[2])))
+        self.counters.actions += 1
+        self.state = DaemonState.ACTION if not self._upload_outstanding else self.state
+        log.warning("t=%.1f s: SAFE ACTION %s: %s", now_s, kind.upper(), reason)
+        self._event(now_s, f"action:{kind}", reason)
+        return [self.action]
+
+    def _resume(self, now_s: float, reason: str) -> list[Action]:
+        log.warning("t=%.1f s: RESUME the mission: %s", now_s, reason)
+        self._event(now_s, "resume", reason)
+        self.action = None
+        self._resume_after_upload = False
+        self.state = DaemonState.MONITORING
+        return [Resume(reason=reason)]
 
     def _arrived(self, pos: np.ndarray, vs: VehicleState) -> bool:
         c = self.active
@@ -272,19 +543,22 @@ class Daemon:
         return math.hypot(pos[0] - self.goal_xy[0], pos[1] - self.goal_xy[1]) <= self.p.arrive_radius_m
 
     def upload_done(self, now_s: float, ok: bool, vs: VehicleState, detail: str = "") -> None:
-        """The runner's report on the last :class:`Upload` (uploaded, verified, current item set)."""
+        """The driver's report on the last :class:`Upload` (uploaded, verified, current item set)."""
         if not self._upload_outstanding:
             raise RuntimeError("upload_done without an outstanding upload")
         self._upload_outstanding = False
         if not ok:
             self.counters.uploads_failed += 1
-            log.warning("upload failed (%s): the whole mission will be uploaded again", detail or "unknown")
+            log.warning("t=%.1f s: upload failed (%s): re-checked, then uploaded again", now_s, detail or "unknown")
             return
         assert self.pending is not None
         if self._pending_reason == "replan" or (self._pending_reason == "retry" and self.active is not None):
             self.counters.replans_uploaded += 1
         self.active, self.pending = self.pending, None
         self._reached_at_upload = vs.reached_seq
-        self.state = DaemonState.MONITORING
-        log.info("mission on the vehicle: %d items, current item %d", len(self.active.mission.items),
+        self.state = DaemonState.ACTION if self.action is not None else DaemonState.MONITORING
+        log.info("t=%.1f s: mission on the vehicle: %d items, current item %d", now_s, len(self.active.mission.items),
                  self.active.first_seq)
+
+    def close(self) -> None:
+        self.worker.close()

@@ -21,6 +21,7 @@ from gdgaco_mav.geo.terrain import Terrain
 from gdgaco_mav.mission.build import altitude_in_frame, build_mission, wire_alt_m
 from gdgaco_mav.mission.items import MAV_CMD_NAV_WAYPOINT
 from gdgaco_mav.plan import PlanResult, Problem, build_problem, plan
+from gdgaco_mav.plan.termination import Termination
 from gdgaco_mav.plan.waypoints import path_to_waypoints
 from gdgaco_mav.sim.replan import replan_route
 from gdgaco_mav.world.obstacles import MovingObstacle
@@ -35,7 +36,8 @@ class RoutePlanner:
                  home: tuple[float, float, float], params: PlannerParams, replan_params: PlannerParams | None = None,
                  threat: ThreatParams, static_obstacles: Sequence = (), autopilot: str = "ardupilot",
                  alt_frame: str = "relative", seed: int = 0, time_budget_s: float | None = None,
-                 replan_time_budget_s: float = 1.0) -> None:
+                 replan_time_budget_s: float = 1.0, planner: str = "gdgaco") -> None:
+        self.planner_name = planner
         self.terrain = terrain
         self.profile = profile
         self.frame = terrain.frame
@@ -55,14 +57,20 @@ class RoutePlanner:
         self.problem: Problem | None = None
         self.result: PlanResult | None = None
         self.calls = 0
+        self.plan_times: list[float] = []  #: planner time of each initial plan / re-plan (measured)
+        self.last_reason = ""  #: why the last plan failed
 
-    def initial(self, now_s: float, position_xyz: np.ndarray, tracks: Sequence[MovingObstacle]) -> Candidate | None:
+    def initial(self, now_s: float, position_xyz: np.ndarray, tracks: Sequence[MovingObstacle], *,
+                termination: Termination | None = None) -> Candidate | None:
         start_xy = (float(position_xyz[0]), float(position_xyz[1]))
         self.problem = build_problem(self.terrain, self.profile, start_xy, self.goal_xy,
                                      obstacles=self.static + tuple(tracks), start_time_s=now_s, params=self.params)
-        res = plan(self.problem, planner="gdgaco", params=self.params, seed=self.seed, time_budget_s=self.time_budget_s)
+        res = plan(self.problem, planner=self.planner_name, params=self.params, seed=self.seed,
+                   time_budget_s=self.time_budget_s, termination=termination)
         self.calls += 1
+        self.plan_times.append(float(res.plan_time_s))
         if not res.ok:
+            self.last_reason = res.reason or res.status.name.lower()
             log.warning("initial plan failed: %s (%s)", res.reason, res.status.value)
             return None
         self.result = res
@@ -70,19 +78,20 @@ class RoutePlanner:
         return self.candidate(now_s, position_xyz, np.asarray(res.xyz_m, dtype=float), tracks)
 
     def replan(self, now_s: float, position_xyz: np.ndarray, remaining_xyz_m: np.ndarray, remaining_t_s: np.ndarray,
-               tracks: Sequence[MovingObstacle]) -> list[Candidate]:
+               tracks: Sequence[MovingObstacle], *, termination: Termination | None = None) -> list[Candidate]:
         """Candidates for the adopted re-plan, best first: its waypoints shortcut, then every turn
         point kept (closer to the path the conflict check passed). Empty when none was adopted."""
         if self.problem is None:
-            c = self.initial(now_s, position_xyz, tracks)
+            c = self.initial(now_s, position_xyz, tracks, termination=termination)
             return [] if c is None else [c]
         veh = self.profile.vehicle
         out = replan_route(self.problem, self.result, now_s=now_s, position_xyz=position_xyz,
                            route_xyz_m=remaining_xyz_m, route_t_s=remaining_t_s, sensed=list(tracks),
-                           planner="gdgaco", params=self.replan_params, seed=self.seed + 1 + self.calls,
+                           planner=self.planner_name, params=self.replan_params, seed=self.seed + 1 + self.calls,
                            warm_start=True, time_budget_s=self.replan_time_budget_s, threat=self.threat,
-                           vehicle_radius_m=veh.radius_m, clearance_m=veh.clearance_m)
+                           vehicle_radius_m=veh.radius_m, clearance_m=veh.clearance_m, termination=termination)
         self.calls += out.attempts
+        self.plan_times.append(float(out.plan_time_s))
         if not out.adopted:
             log.info("re-plan not adopted (best margin %.1f m, current %.1f m, %.3f s)", out.margin_m,
                      out.current_margin_m, out.plan_time_s)
@@ -121,5 +130,5 @@ class RoutePlanner:
         return Candidate(mission=mission, route_xyz_m=np.asarray(route.xyz_m, dtype=float),
                          route_t_s=np.asarray(route.times_s, dtype=float),
                          route_seqs=seqs,
-                         clearance_ok=bool(route.safe), problems=tuple(route.problems),
+                         clearance_ok=bool(route.safe), problems=tuple(route.problems), planned_from_t_s=now_s,
                          speed_m_s=float(self.profile.vehicle.cruise_speed_m_s))

@@ -13,18 +13,22 @@ from gdgaco_mav.plan.maco import plan_maco
 from gdgaco_mav.plan.metaheuristics import METAHEURISTICS, plan_metaheuristic
 from gdgaco_mav.plan.problem import Problem
 from gdgaco_mav.plan.result import PlanResult, PlanStatus, empty_result
+from gdgaco_mav.plan.termination import Termination
 
 PLANNERS = ("gdgaco", "astar", "maco") + METAHEURISTICS  #: the paper's baselines: docs/experiments.md
 
 
 def plan(problem: Problem, *, planner: Literal["gdgaco", "astar", "maco", "mga", "fa", "gwo"] = "gdgaco",
          params: PlannerParams | None = None,
-         seed: int = 0, warm_start: PlanResult | None = None, time_budget_s: float | None = None) -> PlanResult:
+         seed: int = 0, warm_start: PlanResult | None = None, time_budget_s: float | None = None,
+         termination: Termination | None = None) -> PlanResult:
     """Plan a path on ``problem``; always terminates and returns a :class:`PlanResult`.
 
     ``params`` overrides the problem's colony parameters (ants, iterations, mode, ...; the edge
     costs — ``g1``, ``g2``, ``energy_weight`` — were fixed by :func:`build_problem`),
-    ``time_budget_s`` their ``time_budget_s``;
+    ``time_budget_s`` their ``time_budget_s`` (measured on the wall clock by a
+    :class:`~gdgaco_mav.plan.termination.Termination`); ``termination`` replaces that condition
+    (cancellable; without a clock the run depends on the seed only, as the simulation needs);
     ``warm_start`` seeds GDGACO's pheromone with an earlier result's (same graph). Same seed and
     same problem give the same path.
     """
@@ -58,5 +62,7 @@ def plan(problem: Problem, *, planner: Literal["gdgaco", "astar", "maco", "mga",
     if planner in METAHEURISTICS:
         return plan_metaheuristic(problem, algorithm=planner, params=params, seed=seed, time_budget_s=budget,
                                   t_start=t_start)
-    return plan_gdgaco(problem, params=params, seed=seed, warm_start=warm_start, time_budget_s=budget,
-                       t_start=t_start)
+    if termination is None:
+        termination = Termination(budget_s=budget, clock=time.perf_counter)
+    return plan_gdgaco(problem, params=params, seed=seed, warm_start=warm_start, t_start=t_start,
+                       termination=termination.restart())

@@ -1,4 +1,4 @@
-"""Seeded random encounters on real terrain windows, and the suite that runs them three ways.
+"""Seeded random encounters on real terrain windows (the suite flies them through the daemon).
 
 An encounter is built so that the vehicle's *first* plan meets trouble: the route is planned
 without the moving obstacles, a time t* on it is drawn, and each obstacle is placed so that it
@@ -13,9 +13,10 @@ the kind of encounter:
 * ``simultaneous``: two or three of the above from different directions, all meeting the route
   within a few seconds of the same t* (several threats at once).
 
-Every encounter is then flown three ways (:func:`run_encounter`):
+Every encounter is then flown three ways through the daemon's policy
+(:func:`gdgaco_mav.experiments.flight.run_encounter`, above this layer):
 
-* ``closed``: the closed loop with the scenario's sensing range and re-planning;
+* ``closed``: the daemon with the scenario's sensing range, re-planning and safe actions;
 * ``open``: the first plan flown open loop (its collisions show the suite is hard);
 * ``oracle``: the closed loop with unlimited sensing (every obstacle known from t = 0). A
   collision-free oracle run *witnesses* that a collision-free route exists; the target is no
@@ -26,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,28 +34,11 @@ import numpy as np
 from gdgaco_mav.config import PlannerParams, ThreatParams, VehicleProfile
 from gdgaco_mav.geo.terrain import Terrain
 from gdgaco_mav.plan import build_problem, plan
-from gdgaco_mav.sim.closed_loop import RunMetrics, run_closed_loop
+from gdgaco_mav.plan.waypoints import path_to_waypoints
 from gdgaco_mav.sim.scenario import ReplanSettings, Scenario, ScenarioWorld
 from gdgaco_mav.world.obstacles import MovingObstacle
 
 KINDS = ("crossing", "head_on", "overtaking", "multi", "simultaneous")
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class EncounterResult:
-    index: int
-    kind: str
-    vehicle: str
-    terrain: str
-    closed: RunMetrics
-    open: RunMetrics
-    oracle: RunMetrics
-
-    @property
-    def free_route_exists(self) -> bool:
-        """A collision-free route was flown (by the oracle or the closed loop)."""
-        return (self.oracle.reached_goal and self.oracle.collisions == 0) or \
-            (self.closed.reached_goal and self.closed.collisions == 0)
 
 
 def _scenario(name: str, profile: VehicleProfile, *, tick_s: float, max_time_s: float, threat: ThreatParams,
@@ -98,7 +81,9 @@ def make_encounter(terrain: Terrain, profile: VehicleProfile, rng: np.random.Gen
             break
     else:
         return None
-    route_p, route_t = np.asarray(first.xyz_m), np.asarray(first.times_s)
+    # the route the daemon's first mission flies (waypoints of the optimal path), timed by the one model
+    wr = path_to_waypoints(np.asarray(first.xyz_m), terrain=terrain, profile=profile, start_xy=start, goal_xy=goal)
+    route_p, route_t = np.asarray(wr.xyz_m), np.asarray(wr.times_s)
     v_veh = profile.vehicle.cruise_speed_m_s
     air = profile.is_air
     if kind in ("multi", "simultaneous"):
@@ -138,28 +123,12 @@ def make_encounter(terrain: Terrain, profile: VehicleProfile, rng: np.random.Gen
         oz = float(pos[2] + (rng.uniform(-3, 3) if air else 0.0))
         obstacles.append(MovingObstacle(id=f"{sub}{k}", x_m=ox - vx * t_star, y_m=oy - vy * t_star, z_m=oz,
                                         vx_m_s=vx, vy_m_s=vy, radius_m=radius, t0_s=0.0, height_m=height))
-    # C_Id = d / (V_ob·Δt) ignores the vehicle's own speed: for the UGV's slow obstacles (0.5–1.2 m/s)
-    # the default threshold 30 warns at 15–36 m, less than one 92 m cell, too late to steer on the
-    # grid. UGV encounters use 300 (150–360 m, 2–4 cells); see docs/performance.md for both.
-    threat = threat or ThreatParams(sensing_range_m=2000.0 if air else 400.0, cid_threshold=30.0 if air else 300.0)
+    # detection horizons: the vehicle profile's [avoidance] (closing-speed C_Id and time to CPA)
+    threat = threat or ThreatParams(sensing_range_m=2000.0 if air else 400.0)
     sc = _scenario(f"{kind}-{index}", profile, tick_s=tick_s, max_time_s=3.0 * t_end + 60.0, threat=threat,
                    planner=params)
     return ScenarioWorld(scenario=sc, terrain=terrain, profile=profile, start_xy=start, goal_xy=goal,
                          static_obstacles=(), moving_obstacles=tuple(obstacles), moving_specs=())
-
-
-def run_encounter(world: ScenarioWorld, *, index: int, kind: str, terrain_name: str = "",
-                  planner: str = "gdgaco", seed: int = 0, sensing: str = "truth") -> EncounterResult:
-    """Fly one encounter closed loop (``sensing`` as in run_closed_loop), open loop and as the oracle."""
-    closed = run_closed_loop(world, planner=planner, seed=seed, replanning=True, substeps=4, sensing=sensing)
-    open_ = run_closed_loop(world, planner=planner, seed=seed, replanning=False, substeps=4)
-    sc = world.scenario
-    all_seeing = dataclasses.replace(sc, threat=dataclasses.replace(sc.threat, sensing_range_m=1e9,
-                                                                    cid_threshold=1e9))
-    oracle = run_closed_loop(dataclasses.replace(world, scenario=all_seeing), planner=planner, seed=seed,
-                             replanning=True, substeps=4)
-    return EncounterResult(index=index, kind=kind, vehicle=world.profile.name, terrain=terrain_name,
-                           closed=closed.metrics, open=open_.metrics, oracle=oracle.metrics)
 
 
 def random_window(terrain: Terrain, rng: np.random.Generator, size: int) -> Terrain:

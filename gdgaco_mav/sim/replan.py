@@ -27,6 +27,7 @@ from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.plan import PlanResult, Problem, plan
 from gdgaco_mav.world.encounter import route_from
 from gdgaco_mav.world.obstacles import MovingObstacle
+from gdgaco_mav.plan.termination import Termination
 from gdgaco_mav.world.threat import assess
 
 
@@ -71,7 +72,8 @@ def _inflated(obs: list[MovingObstacle], margin_m: float) -> list[MovingObstacle
 def replan_route(problem: Problem, previous: PlanResult | None, *, now_s: float, position_xyz: np.ndarray,
                  route_xyz_m: np.ndarray, route_t_s: np.ndarray, sensed: list[MovingObstacle],
                  planner: str, params: PlannerParams, seed: int, warm_start: bool, time_budget_s: float,
-                 threat: ThreatParams, vehicle_radius_m: float, clearance_m: float) -> ReplanOutcome:
+                 threat: ThreatParams, vehicle_radius_m: float, clearance_m: float,
+                 termination: Termination | None = None) -> ReplanOutcome:
     """Re-plan around ``sensed`` (see the module docstring). Planner call *k* uses ``seed + k``."""
     pos = np.asarray(position_xyz, dtype=float).reshape(3)
     route_p = np.asarray(route_xyz_m, dtype=float)
@@ -91,6 +93,8 @@ def replan_route(problem: Problem, previous: PlanResult | None, *, now_s: float,
     best: tuple[float, PlanResult, np.ndarray, np.ndarray] | None = None
     for frac in (0.0, 0.5, 1.0):
         for sp, st, head_p, head_t in starts:
+            if termination is not None and termination.cancelled:
+                break
             margin = frac * 0.5 * res_m * math.sqrt(2.0) * (1.0 + v_max / speed)
             try:
                 pb = problem.with_start((float(sp[0]), float(sp[1])), start_time_s=st,
@@ -98,7 +102,8 @@ def replan_route(problem: Problem, previous: PlanResult | None, *, now_s: float,
             except InvalidProblemError:
                 continue
             r = plan(pb, planner=planner, params=params, seed=seed + attempts, time_budget_s=time_budget_s,
-                     warm_start=previous if (warm_start and planner == "gdgaco") else None)
+                     warm_start=previous if (warm_start and planner == "gdgaco") else None,
+                     termination=termination)
             attempts += 1
             spent += r.plan_time_s
             if not r.ok:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -196,6 +197,8 @@ def _build_located(t: Table, cls: type) -> Any:
     kw: dict[str, Any] = {}
     for key in t.values:
         tp = hints[key]
+        if get_origin(tp) in (typing.Union, types.UnionType):  # "float | None": a value given is the type
+            tp = next(a for a in get_args(tp) if a is not type(None))
         if tp is float:
             kw[key] = t.float(key)
         elif tp is bool:

@@ -58,7 +58,7 @@ def test_replan__around_a_track_on_the_route_gives_a_candidate_the_daemon_accept
                     params=DaemonParams(threat=world.scenario.threat, vehicle_radius_m=0.5, clearance_m=10.0))
     rest_p = np.vstack([pos, first.route_xyz_m[1:]])
     rest_t = now + np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(rest_p, axis=0), axis=1))]) / 8.0
-    assert "contact" in daemon.check(first, now, pos, [track])  # the current route runs into it
+    assert "conflict" in daemon.check(first, now, pos, [track])  # the current route runs into it
     cands = planner.replan(now, pos, rest_p, rest_t, [track])
     assert cands, "the re-plan was not adopted"
     for c in cands:

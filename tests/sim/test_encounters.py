@@ -8,7 +8,8 @@ import pytest
 
 from gdgaco_mav.config import load_vehicle
 from gdgaco_mav.geo import load_terrain
-from gdgaco_mav.sim.encounters import KINDS, make_encounter, random_window, run_encounter
+from gdgaco_mav.experiments.flight import run_encounter
+from gdgaco_mav.sim.encounters import KINDS, make_encounter, random_window
 
 
 @pytest.fixture(scope="module")
