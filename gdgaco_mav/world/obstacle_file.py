@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Union
 
 import numpy as np
 
+from gdgaco_mav.config import ThreatParams, TrafficParams
 from gdgaco_mav.errors import WorldFileError
 from gdgaco_mav.geo.frame import LocalFrame
 from gdgaco_mav.world.obstacles import Box, Cylinder, MovingObstacle, Obstacle, Polygon, Sphere
@@ -41,6 +42,23 @@ if TYPE_CHECKING:
 
 _RANGE_KEYS = frozenset({"bottom_amsl_m", "bottom_agl_m", "top_amsl_m", "top_agl_m"})
 KINDS = ("cylinder", "sphere", "box", "polygon", "moving")
+
+# --- what an obstacle file may say (plausibility, the same bounds as traffic reports) -------
+_TRAFFIC, _THREAT = TrafficParams(), ThreatParams()
+#: altitudes AMSL (and bottoms/tops) a file may give: those of a plausible traffic report
+ALT_AMSL_RANGE_M = (_TRAFFIC.min_altitude_m, _TRAFFIC.max_altitude_m)
+#: heights above the terrain: from a cellar to the top of the airspace
+ALT_AGL_RANGE_M = (-1_000.0, _TRAFFIC.max_altitude_m)
+#: fastest moving obstacle (horizontal and vertical), as for traffic reports
+MAX_SPEED_M_S = _THREAT.max_plausible_speed_m_s
+#: largest radius / height of one shape (a no-go area larger than this is a box or a polygon)
+MAX_RADIUS_M = 100_000.0
+#: when a moving obstacle may be at its given position: within a day of the mission start
+START_TIME_RANGE_S = (-86_400.0, 86_400.0)
+#: vertices of one polygon (the self-intersection check is quadratic)
+MAX_VERTICES = 2_000
+#: an obstacle this far outside the terrain is a typing error (a sign, swapped lat/lon)
+MAX_OFF_TERRAIN_M = 100_000.0
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -155,8 +173,11 @@ def _vertical(t: Table) -> VerticalRange:
     for end in ("bottom", "top"):
         if t.has(f"{end}_amsl_m") and t.has(f"{end}_agl_m"):
             raise t.error(f"{end}_agl_m", f"give {end}_amsl_m or {end}_agl_m, not both")
-    vr = VerticalRange(bottom_amsl_m=t.float("bottom_amsl_m"), bottom_agl_m=t.float("bottom_agl_m"),
-                       top_amsl_m=t.float("top_amsl_m"), top_agl_m=t.float("top_agl_m"))
+    lo, hi = ALT_AMSL_RANGE_M
+    glo, ghi = ALT_AGL_RANGE_M
+    vr = VerticalRange(bottom_amsl_m=t.float("bottom_amsl_m", lo=lo, hi=hi),
+                       bottom_agl_m=t.float("bottom_agl_m", lo=glo, hi=ghi),
+                       top_amsl_m=t.float("top_amsl_m", lo=lo, hi=hi), top_agl_m=t.float("top_agl_m", lo=glo, hi=ghi))
     if vr.bottom_amsl_m is not None and vr.top_amsl_m is not None and not vr.bottom_amsl_m < vr.top_amsl_m:
         raise t.error("top_amsl_m", "must be above bottom_amsl_m")
     if vr.bottom_agl_m is not None and vr.top_agl_m is not None and not vr.bottom_agl_m < vr.top_agl_m:
@@ -165,7 +186,11 @@ def _vertical(t: Table) -> VerticalRange:
 
 
 def _id(t: Table, default: str) -> str:
-    return t.str("id", default) or default
+    return t.str("id", default, name=True)  # type: ignore[return-value]
+
+
+def _radius(t: Table) -> float:
+    return t.float("radius_m", required=True, lo=0.0, lo_open=True, hi=MAX_RADIUS_M)  # type: ignore[return-value]
 
 
 def _lat(t: Table, key: str = "lat_deg") -> float:
@@ -179,7 +204,8 @@ def _lon(t: Table, key: str = "lon_deg") -> float:
 def _point_alt(t: Table, *, required: bool) -> tuple[float | None, float | None]:
     if t.has("alt_amsl_m") and t.has("alt_agl_m"):
         raise t.error("alt_agl_m", "give alt_amsl_m or alt_agl_m, not both")
-    amsl, agl = t.float("alt_amsl_m"), t.float("alt_agl_m")
+    amsl = t.float("alt_amsl_m", lo=ALT_AMSL_RANGE_M[0], hi=ALT_AMSL_RANGE_M[1])
+    agl = t.float("alt_agl_m", lo=ALT_AGL_RANGE_M[0], hi=ALT_AGL_RANGE_M[1])
     if required and amsl is None and agl is None:
         raise t.error(None, "alt_amsl_m or alt_agl_m: missing required key")
     return amsl, agl
@@ -188,16 +214,14 @@ def _point_alt(t: Table, *, required: bool) -> tuple[float | None, float | None]
 def _parse_cylinder(t: Table) -> CylinderSpec:
     t.check_keys({"id", "lat_deg", "lon_deg", "radius_m"} | _RANGE_KEYS)
     return CylinderSpec(id=_id(t, f"cylinder{t.index + 1}"), lat_deg=_lat(t), lon_deg=_lon(t),
-                        radius_m=t.float("radius_m", required=True, lo=0.0, lo_open=True),  # type: ignore[arg-type]
-                        vertical=_vertical(t), where=t.where())
+                        radius_m=_radius(t), vertical=_vertical(t), where=t.where())
 
 
 def _parse_sphere(t: Table) -> SphereSpec:
     t.check_keys({"id", "lat_deg", "lon_deg", "alt_amsl_m", "alt_agl_m", "radius_m"})
     amsl, agl = _point_alt(t, required=True)
     return SphereSpec(id=_id(t, f"sphere{t.index + 1}"), lat_deg=_lat(t), lon_deg=_lon(t), alt_amsl_m=amsl,
-                      alt_agl_m=agl, radius_m=t.float("radius_m", required=True, lo=0.0, lo_open=True),  # type: ignore[arg-type]
-                      where=t.where())
+                      alt_agl_m=agl, radius_m=_radius(t), where=t.where())
 
 
 def _parse_box(t: Table) -> BoxSpec:
@@ -219,11 +243,16 @@ def _parse_polygon(t: Table) -> PolygonSpec:
         raise t.error(None, "vertices: missing required key ([[lat_deg, lon_deg], ...])")
     if not isinstance(raw, list) or len(raw) < 3:
         raise t.error("vertices", "expected at least 3 [lat_deg, lon_deg] pairs")
+    if len(raw) > MAX_VERTICES:
+        raise t.error("vertices", f"{len(raw)} vertices, at most {MAX_VERTICES}")
     verts = tuple(check_latlon(t, "vertices", v) for v in raw)
     if len(verts) > 3 and verts[0] == verts[-1]:
         verts = verts[:-1]  # a closed ring: drop the repeated vertex
     if len(set(verts)) < 3:
         raise t.error("vertices", "need at least 3 distinct vertices")
+    problem = ring_problem(verts)
+    if problem:
+        raise t.error("vertices", problem)
     return PolygonSpec(id=_id(t, f"polygon{t.index + 1}"), vertices_deg=verts, vertical=_vertical(t),
                        where=t.where())
 
@@ -236,7 +265,7 @@ _MOVING_KEYS = frozenset({"id", "icao_address", "callsign", "lat_deg", "lon_deg"
 def _parse_moving(t: Table) -> MovingSpec:
     t.check_keys(_MOVING_KEYS)
     icao = t.int("icao_address", lo=0, hi=0xFFFFFF)
-    ident = t.str("id")
+    ident = t.str("id", name=True)
     if ident is None and icao is None:
         raise t.error(None, "id or icao_address: missing required key")
     if ident is None:
@@ -254,23 +283,28 @@ def _parse_moving(t: Table) -> MovingSpec:
         for k in ("vx_m_s", "vy_m_s"):
             if not t.has(k):
                 raise t.error(None, f"{k}: missing required key (vx_m_s and vy_m_s go together)")
-        vx, vy = t.float("vx_m_s"), t.float("vy_m_s")
+        vx = t.float("vx_m_s", lo=-MAX_SPEED_M_S, hi=MAX_SPEED_M_S)
+        vy = t.float("vy_m_s", lo=-MAX_SPEED_M_S, hi=MAX_SPEED_M_S)
     elif has_hs:
         for k in ("heading_deg", "speed_m_s"):
             if not t.has(k):
                 raise t.error(None, f"{k}: missing required key (heading_deg and speed_m_s go together)")
         hdg = math.radians(t.float("heading_deg", lo=0.0, hi=360.0))  # type: ignore[arg-type]
-        spd = t.float("speed_m_s", lo=0.0)
+        spd = t.float("speed_m_s", lo=0.0, hi=MAX_SPEED_M_S)
         vx, vy = spd * math.sin(hdg), spd * math.cos(hdg)  # type: ignore[operator]
     else:
         raise t.error(None, "velocity: give vx_m_s and vy_m_s, or heading_deg and speed_m_s")
-    height = t.float("height_m", lo=0.0, lo_open=True)
+    if math.hypot(vx, vy) > MAX_SPEED_M_S:  # type: ignore[arg-type]
+        raise t.error("vy_m_s", f"horizontal speed {math.hypot(vx, vy):g} m/s above {MAX_SPEED_M_S:g} m/s")  # type: ignore[arg-type]
+    height = t.float("height_m", lo=0.0, lo_open=True, hi=ALT_AMSL_RANGE_M[1] - ALT_AMSL_RANGE_M[0])
     if height is not None and amsl is None and agl is None:
         raise t.error("height_m", "needs alt_amsl_m or alt_agl_m (without an altitude the obstacle spans all heights)")
     return MovingSpec(id=ident, icao_address=icao, callsign=callsign, lat_deg=_lat(t), lon_deg=_lon(t),
                       alt_amsl_m=amsl, alt_agl_m=agl, vx_m_s=float(vx), vy_m_s=float(vy),  # type: ignore[arg-type]
-                      vz_m_s=t.float("vz_m_s", 0.0), radius_m=t.float("radius_m", required=True, lo=0.0, lo_open=True),  # type: ignore[arg-type]
-                      height_m=height, start_time_s=t.float("start_time_s", 0.0), where=t.where())  # type: ignore[arg-type]
+                      vz_m_s=t.float("vz_m_s", 0.0, lo=-MAX_SPEED_M_S, hi=MAX_SPEED_M_S),  # type: ignore[arg-type]
+                      radius_m=_radius(t), height_m=height,
+                      start_time_s=t.float("start_time_s", 0.0, lo=START_TIME_RANGE_S[0], hi=START_TIME_RANGE_S[1]),  # type: ignore[arg-type]
+                      where=t.where())
 
 
 _PARSERS = {"cylinder": _parse_cylinder, "sphere": _parse_sphere, "box": _parse_box,
@@ -301,6 +335,46 @@ def parse_obstacles(path: str | Path) -> tuple[ObstacleSpec, ...]:
             raise WorldFileError(f"{doc.path}{':' + str(line) if line else ''}: {key}: unknown table "
                                  f"(known: {', '.join(f'[[{k}]]' for k in KINDS)})")
     return parse_obstacle_tables(doc)
+
+
+def ring_problem(vertices_deg: "tuple[tuple[float, float], ...]") -> str:
+    """Why a polygon ring (lat, lon pairs, not closed) is not a simple polygon, or ``""``.
+
+    Two edges that are not neighbours must not touch, and the ring must enclose an area: a
+    bow tie or a figure eight has no inside that the planner and the checker agree on. Tested
+    on a local equirectangular projection (exact enough for areas a vehicle plans around).
+    """
+    v = np.asarray(vertices_deg, dtype=float)
+    lat0 = math.radians(float(v[:, 0].mean()))
+    xy = np.column_stack([v[:, 1] * math.cos(lat0), v[:, 0]])  # degrees of latitude as the unit
+    a, b = xy, np.roll(xy, -1, axis=0)
+    n = len(xy)
+    def cross(o: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        return (p[..., 0] - o[..., 0]) * (q[..., 1] - o[..., 1]) - (p[..., 1] - o[..., 1]) * (q[..., 0] - o[..., 0])
+
+    for i in range(n - 2):
+        j = np.arange(i + 2, n if i > 0 else n - 1)  # edges that do not share a vertex with edge i
+        if j.size == 0:
+            continue
+        c, d = a[j], b[j]
+        d1, d2 = cross(a[i], b[i], c), cross(a[i], b[i], d)
+        d3, d4 = cross(c, d, a[i]), cross(c, d, b[i])
+        hit = (((d1 > 0) & (d2 < 0)) | ((d1 < 0) & (d2 > 0))) & (((d3 > 0) & (d4 < 0)) | ((d3 < 0) & (d4 > 0)))
+        touch = (d1 == 0) | (d2 == 0) | (d3 == 0) | (d4 == 0)
+        if touch.any():  # collinear or touching: check the bounding boxes overlap
+            lo = np.minimum(c, d)
+            hi = np.maximum(c, d)
+            ilo, ihi = np.minimum(a[i], b[i]), np.maximum(a[i], b[i])
+            overlap = np.all((lo <= ihi) & (hi >= ilo), axis=1)
+            hit |= touch & overlap
+        if hit.any():
+            k = int(j[np.argmax(hit)])
+            return f"the polygon crosses itself (edge {i + 1} and edge {k + 1})"
+    area2 = float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
+    extent = float(np.ptp(xy, axis=0).max())
+    if abs(area2) <= 1e-12 * max(extent, 1e-9) ** 2:
+        return "the vertices enclose no area (collinear)"
+    return ""
 
 
 # --- to the local frame -------------------------------------------------------------------
@@ -376,9 +450,36 @@ def materialise_one(spec: ObstacleSpec, frame: LocalFrame, terrain: "Terrain | N
     raise TypeError(f"not an obstacle spec: {spec!r}")  # a bug, not user input
 
 
+def _check_near_terrain(spec: ObstacleSpec, ob: Obstacle, terrain: "Terrain") -> None:
+    """An obstacle more than MAX_OFF_TERRAIN_M outside the terrain is a typing error."""
+    x0, y0, x1, y1 = terrain.bounds_local
+    if isinstance(ob, Box):
+        cx, cy = (ob.x_min_m + ob.x_max_m) / 2, (ob.y_min_m + ob.y_max_m) / 2
+        r = math.hypot(ob.x_max_m - ob.x_min_m, ob.y_max_m - ob.y_min_m) / 2
+    elif isinstance(ob, Polygon):
+        vs = np.asarray(ob.vertices_m)
+        cx, cy = (float(vs[:, 0].min()) + float(vs[:, 0].max())) / 2, (float(vs[:, 1].min()) + float(vs[:, 1].max())) / 2
+        r = float(np.hypot(vs[:, 0] - cx, vs[:, 1] - cy).max())
+    else:
+        cx, cy, r = ob.x_m, ob.y_m, ob.radius_m  # type: ignore[union-attr]
+    dx = max(x0 - cx, 0.0, cx - x1)
+    dy = max(y0 - cy, 0.0, cy - y1)
+    off = math.hypot(dx, dy) - r
+    if not off <= MAX_OFF_TERRAIN_M:
+        raise WorldFileError(f"{spec.where}: the obstacle lies {off / 1000:.0f} km outside the terrain "
+                             f"(more than {MAX_OFF_TERRAIN_M / 1000:g} km: check its latitude/longitude)")
+
+
 def materialise(specs: "tuple[ObstacleSpec, ...] | list[ObstacleSpec]", frame: LocalFrame,
                 terrain: "Terrain | None" = None) -> tuple[Obstacle, ...]:
-    return tuple(materialise_one(s, frame, terrain) for s in specs)
+    """Specs → obstacles; with ``terrain``, one far outside it is refused (:data:`MAX_OFF_TERRAIN_M`)."""
+    out = []
+    for spec in specs:
+        ob = materialise_one(spec, frame, terrain)
+        if terrain is not None:
+            _check_near_terrain(spec, ob, terrain)
+        out.append(ob)
+    return tuple(out)
 
 
 def load_obstacles(path: str | Path, frame: LocalFrame, terrain: "Terrain | None" = None) -> tuple[Obstacle, ...]:

@@ -45,6 +45,8 @@ class TomlDoc:
             m = _LINE_IN_ERR.search(str(exc))
             line = f":{m.group(1)}" if m else ""
             raise WorldFileError(f"{p}{line}: invalid TOML: {exc}") from None
+        except RecursionError:  # tomllib parses nested arrays/tables recursively
+            raise WorldFileError(f"{p}: invalid TOML: nested too deeply") from None
         doc = cls(path=p, data=data)
         doc._scan(text)
         return doc
@@ -95,6 +97,12 @@ class TomlDoc:
 
     def error(self, table: str, index: int, key: str | None, problem: str) -> WorldFileError:
         return WorldFileError(f"{self.where(table, index, key)}: {problem}")
+
+
+def _short_repr(v: Any, keep: int = 40) -> str:
+    """``repr(v)`` cut to one short line (a value may be a 10 000-element array)."""
+    text = repr(v)
+    return text if len(text) <= keep else text[:keep] + "..."
 
 
 def _strip_comment(line: str) -> str:
@@ -168,8 +176,11 @@ class Table:
             return default
         v = self.values[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise self.error(key, f"expected a number, got {type(v).__name__} {v!r}")
-        v = float(v)
+            raise self.error(key, f"expected a number, got {type(v).__name__} {_short_repr(v)}")
+        try:
+            v = float(v)
+        except OverflowError:  # an integer such as 10**400
+            raise self.error(key, "number too large") from None
         if not math.isfinite(v):
             raise self.error(key, f"expected a finite number, got {v!r}")
         if lo is not None and (v < lo or (lo_open and v == lo)):
@@ -186,22 +197,26 @@ class Table:
             return default
         v = self.values[key]
         if isinstance(v, bool) or not isinstance(v, int):
-            raise self.error(key, f"expected an integer, got {type(v).__name__} {v!r}")
+            raise self.error(key, f"expected an integer, got {type(v).__name__} {_short_repr(v)}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             raise self.error(key, f"must be in [{lo}, {hi}], got {v}")
         return v
 
     def str(self, key: str, default: str | None = None, *, required: bool = False,
-            choices: tuple[str, ...] | None = None) -> str | None:
+            choices: tuple[str, ...] | None = None, name: bool = False) -> str | None:
+        """A string; with ``name`` an identifier a user can read back: 1..64 printable
+        characters, not only blanks (``id = ""`` is refused)."""
         if key not in self.values:
             if required:
                 raise self.error(None, f"{key}: missing required key")
             return default
         v = self.values[key]
         if not isinstance(v, str):
-            raise self.error(key, f"expected a string, got {type(v).__name__} {v!r}")
+            raise self.error(key, f"expected a string, got {type(v).__name__} {_short_repr(v)}")
+        if name and not (v.strip() and len(v) <= 64 and v.isprintable()):
+            raise self.error(key, f"expected a name of 1 to 64 printable characters, got {_short_repr(v)}")
         if choices is not None and v not in choices:
-            raise self.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {v!r}")
+            raise self.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {_short_repr(v)}")
         return v
 
     def bool(self, key: str, default: bool) -> bool:
@@ -209,7 +224,7 @@ class Table:
             return default
         v = self.values[key]
         if not isinstance(v, bool):
-            raise self.error(key, f"expected true or false, got {type(v).__name__} {v!r}")
+            raise self.error(key, f"expected true or false, got {type(v).__name__} {_short_repr(v)}")
         return v
 
     def latlon(self, key: str, *, required: bool = True) -> tuple[float, float] | None:
@@ -224,7 +239,7 @@ class Table:
 def check_latlon(table: Table, key: str, v: Any) -> tuple[float, float]:
     if (not isinstance(v, (list, tuple)) or len(v) != 2
             or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in v)):
-        raise table.error(key, f"expected [lat_deg, lon_deg], got {v!r}")
+        raise table.error(key, f"expected [lat_deg, lon_deg], got {_short_repr(v)}")
     lat, lon = float(v[0]), float(v[1])
     if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
         raise table.error(key, f"latitude must be within ±90°, got {lat!r}")

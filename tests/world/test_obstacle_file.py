@@ -10,7 +10,7 @@ import pytest
 from gdgaco_mav.errors import WorldFileError
 from gdgaco_mav.geo.frame import LocalFrame
 from gdgaco_mav.geo.terrain import Terrain
-from gdgaco_mav.world.obstacle_file import load_obstacles, parse_obstacles
+from gdgaco_mav.world.obstacle_file import load_obstacles, parse_obstacles, ring_problem
 from gdgaco_mav.world.obstacles import Box, Cylinder, MovingObstacle, Polygon, Sphere
 
 FRAME = LocalFrame(origin_lat_deg=50.0, origin_lon_deg=8.0)
@@ -153,7 +153,7 @@ def test_agl_top_of_an_area_uses_the_highest_ground_under_it(tmp_path):
     assert box.z_min_m == pytest.approx(100.0) and box.z_max_m == pytest.approx(170.0)
 
 
-from hypothesis import given, settings  # noqa: E402
+from hypothesis import assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 xy = st.floats(-20_000, 20_000, allow_nan=False)
@@ -165,7 +165,10 @@ xy = st.floats(-20_000, 20_000, allow_nan=False)
 def test_round_trip__local_shapes_written_in_wgs84_load_back_where_they_were(tmp_path_factory, cx, cy, r, vx, vy,
                                                                              px, t0):
     lat, lon, _ = FRAME.to_geodetic(cx, cy)
+    mx, my = np.mean([p[0] for p in px]), np.mean([p[1] for p in px])
+    px = sorted(px, key=lambda p: math.atan2(p[1] - my, p[0] - mx))  # star-shaped: a simple polygon
     plat, plon, _ = FRAME.to_geodetic(np.array([p[0] for p in px]), np.array([p[1] for p in px]))
+    assume(ring_problem(tuple(zip(plat.tolist(), plon.tolist()))) == "")  # not collinear
     verts = ", ".join(f"[{a!r}, {b!r}]" for a, b in zip(plat.tolist(), plon.tolist()))
     text = (f"[[cylinder]]\nid = 'c'\nlat_deg = {float(lat)!r}\nlon_deg = {float(lon)!r}\nradius_m = {r!r}\n"
             f"[[polygon]]\nid = 'p'\nvertices = [{verts}]\n"
