@@ -46,6 +46,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE.png", help="write a picture of the plan")
     p.add_argument("--margin", type=positive(), default=2000.0, metavar="M",
                    help="terrain margin around start and goal, metres (default 2000)")
+    p.add_argument("--max-margin", type=positive(), default=20000.0, metavar="M",
+                   help="widen the margin (x3 each time) up to this when no path exists inside it (default 20000)")
     p.add_argument("--resolution", type=positive(), metavar="M", help="grid spacing in metres (default native)")
     p.add_argument("--time-budget", type=positive(), metavar="S", help="planner time budget in seconds")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress or summary output")
@@ -117,36 +119,59 @@ def run(args: argparse.Namespace) -> int:
 
     from gdgaco_mav.geo.dem import load_terrain
 
-    terrain = progress.run("reading terrain", load_terrain, args.dem, start_goal=(args.start, args.goal),
-                           margin_m=args.margin, resolution_m=args.resolution)
-    start_cell = terrain.latlon_to_cell(*args.start, what="--start")
-    goal_cell = terrain.latlon_to_cell(*args.goal, what="--goal")
-    frame = terrain.frame
-    sx, sy, _ = frame.to_local(*args.start, 0.0)
-    gx, gy, _ = frame.to_local(*args.goal, 0.0)
-    start_xy, goal_xy = (float(sx), float(sy)), (float(gx), float(gy))
-
-    obstacles: tuple = ()
-    if args.obstacles:
-        from gdgaco_mav.world.obstacle_file import load_obstacles
-
-        obstacles = tuple(load_obstacles(args.obstacles, frame, terrain))
-
     from gdgaco_mav.plan import build_problem, plan
     from gdgaco_mav.plan.waypoints import path_to_waypoints
 
-    problem = progress.run("building the graph", build_problem, terrain, profile, start_xy, goal_xy,
-                           obstacles=obstacles, params=cfg.planner)
-    result = progress.run(f"planning with {args.planner}", plan, problem, planner=args.planner,
-                          seed=args.seed, time_budget_s=args.time_budget)
+    # the corridor grows: when the goal cannot be reached inside the area read, read a wider one
+    # (margin x 3 each time, up to --max-margin and what the tiles hold) before reporting no path
+    margin = float(args.margin)
+    reads: list[dict] = []
+    while True:
+        terrain = progress.run("reading terrain", load_terrain, args.dem, start_goal=(args.start, args.goal),
+                               margin_m=margin, resolution_m=args.resolution)
+        start_cell = terrain.latlon_to_cell(*args.start, what="--start")
+        goal_cell = terrain.latlon_to_cell(*args.goal, what="--goal")
+        frame = terrain.frame
+        sx, sy, _ = frame.to_local(*args.start, 0.0)
+        gx, gy, _ = frame.to_local(*args.goal, 0.0)
+        start_xy, goal_xy = (float(sx), float(sy)), (float(gx), float(gy))
+
+        obstacles: tuple = ()
+        if args.obstacles:
+            from gdgaco_mav.world.obstacle_file import load_obstacles
+
+            obstacles = tuple(load_obstacles(args.obstacles, frame, terrain))
+
+        problem = progress.run("building the graph", build_problem, terrain, profile, start_xy, goal_xy,
+                               obstacles=obstacles, params=cfg.planner)
+        result = progress.run(f"planning with {args.planner}", plan, problem, planner=args.planner,
+                              seed=args.seed, time_budget_s=args.time_budget)
+        w, s_, e, n = terrain.bounds_wgs84
+        reads.append({"margin_m": margin, "shape": list(terrain.shape), "status": result.status.value,
+                      "bounds_wgs84": [round(w, 6), round(s_, 6), round(e, 6), round(n, 6)]})
+        wider = min(margin * 3.0, float(args.max_margin))
+        x0, y0, x1, y1 = terrain.bounds_local
+        sides = (min(sx, gx) - x0, min(sy, gy) - y0, x1 - max(sx, gx), y1 - max(sy, gy))
+        room = any(side > margin - 2 * terrain.resolution_m for side in sides)  # a side not clipped to the tiles
+        if result.ok or result.reason != "goal_unreachable" or wider <= margin or not room:
+            break
+        log.warning("no path inside a %.0f m margin around start and goal: reading %.0f m", margin, wider)
+        margin = wider
     if result.status.value == "invalid_input":
         from gdgaco_mav.errors import UsageError
 
         raise UsageError(f"--start {args.start[0]},{args.start[1]} / --goal {args.goal[0]},{args.goal[1]}: "
                          f"{result.reason or 'invalid input'} (the planner refused the request)")
     if not result.ok:
+        detail = ""
+        if result.reason in ("start_not_traversable", "goal_not_traversable"):
+            from gdgaco_mav.plan.problem import describe_unusable
+
+            detail = f": {describe_unusable(problem, result.reason.partition('_')[0])}"
+        elif result.reason == "goal_unreachable":
+            detail = f" (read {len(reads)} area(s), last with a {margin:.0f} m margin, {terrain.shape[0]}x{terrain.shape[1]} cells)"
         raise NoPathError(f"no path from {args.start[0]},{args.start[1]} to {args.goal[0]},{args.goal[1]}: "
-                          f"{result.reason or result.status.value} ({result.status.value})",
+                          f"{result.reason or result.status.value} ({result.status.value}){detail}",
                           reason=result.reason or result.status.value)
 
     route = path_to_waypoints(result.xyz_m, terrain=terrain, profile=profile, obstacles=obstacles,
@@ -157,11 +182,19 @@ def run(args: argparse.Namespace) -> int:
                           reason="route_conflict")
     for warning in route.problems:  # (not `problem`: that name is the planning problem, drawn below)
         log.warning("%s", warning)
+    from gdgaco_mav.energy.feasibility import check_energy
+
+    energy = check_energy(route.energy_j, profile.battery)
+    if energy.refuse:
+        raise NoPathError(f"energy: the mission {energy.message} (vehicle {profile.name}; "
+                          "[battery] on_exceed = \"warn\" writes it anyway)", reason="energy")
+    if not energy.feasible:
+        log.warning("energy: the mission %s: written anyway (on_exceed = warn)", energy.message)
 
     from gdgaco_mav.mission.build import altitude_in_frame, build_mission, wire_alt_m
     from gdgaco_mav.mission.files import write_mission
 
-    home_alt = wire_alt_m(float(terrain.height_at(*start_xy)))
+    home_alt = wire_alt_m(float(route.ground_m[0]))  # the source raster under the start
     lat, lon, _ = frame.to_geodetic(route.xyz_m[:, 0], route.xyz_m[:, 1], route.xyz_m[:, 2])
     alts = altitude_in_frame(route.xyz_m[:, 2], frame=args.alt_frame, home_alt_amsl_m=home_alt,
                              ground_amsl_m=route.ground_m)
@@ -195,6 +228,11 @@ def run(args: argparse.Namespace) -> int:
         "route_valid": route.valid,
         "route_problems": list(route.problems),
         "min_agl_m": round(route.min_agl_m, 2) if profile.is_air else None,
+        "min_agl_measured": route.terrain_measure,  # how min_agl_m / max_slope_deg were measured
+        "void_length_m": round(route.void_length_m, 1),  # route over filled DEM voids
+        "battery_share": None if not energy.checked else round(energy.share, 4),
+        "energy_check": {"feasible": energy.feasible, "message": energy.message,
+                         "usable_j": energy.usable_j, "reserve_j": energy.reserve_j},
         "max_agl_m": round(route.max_agl_m, 2) if profile.is_air else None,
         "max_slope_deg": round(route.max_slope_deg, 2),
         "duration_s": round(float(route.times_s[-1] - route.times_s[0]), 1),
@@ -206,7 +244,9 @@ def run(args: argparse.Namespace) -> int:
         "home_alt_amsl_m": home_alt,
         "terrain": {"files": [str(p) for p in args.dem], "shape": list(terrain.shape),
                     "resolution_m": round(float(terrain.resolution_m), 3),
-                    "start_cell": list(start_cell), "goal_cell": list(goal_cell)},
+                    "start_cell": list(start_cell), "goal_cell": list(goal_cell),
+                    "source": (terrain.source.label if terrain.source is not None else None),
+                    "voids_filled": int(terrain.voids_filled), "read": reads},
         "obstacles": len(obstacles),
         "mission": str(out),
     }

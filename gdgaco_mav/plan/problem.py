@@ -365,3 +365,44 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         clearance_m=clearance, traversable=traversable, static_obstacles=static,
         moving_obstacles=moving, moving=_moving_array(moving), separation_m=sep, speed_m_s=speed,
         e_ref_j_m=e_ref)
+
+
+def describe_unusable(problem: Problem, which: str) -> str:
+    """Why the start or goal (``which``) cannot be used, with the measured slopes of its edges
+    (rover) or clearance (copter) and the nearest usable cell; for error messages."""
+    node = problem.start if which == "start" else problem.goal
+    cell = problem.cells_of(np.array([node]))[0]
+    r, c = int(cell[0]), int(cell[1])
+    t = problem.terrain
+    parts = []
+    if not problem.clearance_m[node] >= problem.separation_m:
+        parts.append(f"within {problem.separation_m:g} m of an obstacle ({problem.clearance_m[node]:.1f} m)")
+    elif problem.kind == "ground":
+        surf = surface_of(t)
+        p = t.cell_center_xy(r, c)
+        legs = []
+        for dr, dc, _ in GROUND_DIRS.tolist():
+            if t.contains_cell(r + dr, c + dc):
+                legs.append(ground_leg(surf, p, t.cell_center_xy(r + dr, c + dc)))
+        v = problem.profile.vehicle
+        if legs:
+            best = min(legs, key=lambda g: max(g.grade_max_deg, g.cross_max_deg))
+            parts.append(f"no edge leaves it within the limits: the least steep meets a grade of "
+                         f"{best.grade_max_deg:.1f} deg (band {v.min_slope_deg:g}-{v.max_slope_deg:g}) and a cross slope "
+                         f"of {best.cross_max_deg:.1f} deg (limit {v.max_cross_slope_deg:g})"
+                         + ("; its edges cross filled DEM voids (void_policy unknown)"
+                            if all(g.void for g in legs) and v.void_policy == "unknown" else ""))
+    else:
+        parts.append("no edge leaves it keeping the minimum clearance above the source terrain")
+    ok_cells = np.flatnonzero(problem.traversable.reshape(-1, problem.n_layers).any(axis=1))
+    if ok_cells.size:
+        rr, cc = np.divmod(ok_cells, t.shape[1])
+        k = int(np.argmin((rr - r) ** 2 + (cc - c) ** 2))
+        x, y = t.cell_center_xy(int(rr[k]), int(cc[k]))
+        lat, lon, _ = t.frame.to_geodetic(x, y)
+        dist = math.hypot(float(x) - t.cell_center_xy(r, c)[0], float(y) - t.cell_center_xy(r, c)[1])
+        parts.append(f"nearest usable cell ({int(rr[k])}, {int(cc[k])}) at {float(lat):.6f},{float(lon):.6f}, "
+                     f"{dist:.0f} m away")
+    else:
+        parts.append("no usable cell in the area read")
+    return f"{which} cell ({r}, {c}): " + "; ".join(parts)
