@@ -13,6 +13,7 @@ from typing import Callable, Iterable
 
 from gdgaco_mav.link.mavlink import mavlink, mavutil
 from gdgaco_mav.mission.items import MissionItem
+from sitl_tests.mock_mission import ap_store
 
 GCS_SYSID, GCS_COMPID = 255, 190
 
@@ -45,11 +46,8 @@ def route(n: int, *, lat0: float = 50.12, lon0: float = 8.50, step_deg: float = 
 
 
 def as_read_back(item: MissionItem) -> MissionItem:
-    """What ArduPilot returns for a route item: INT frames as their float twins."""
-    frame = {5: 0, 6: 3, 11: 10}.get(item.frame, item.frame)
-    return MissionItem(seq=item.seq, frame=frame, command=item.command, current=0,
-                       autocontinue=item.autocontinue, param1=item.param1, param2=item.param2,
-                       param3=item.param3, param4=item.param4, x=item.x, y=item.y, z=item.z)
+    """What ArduPilot stores and returns for a route item (AP_Mission's storage, ``ap_store``)."""
+    return ap_store(item)
 
 
 class RawGcs:

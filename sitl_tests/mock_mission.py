@@ -9,8 +9,10 @@ ArduPilot behaviour copied (``libraries/GCS_MAVLink/MissionItemProtocol.cpp`` an
 
 * items are requested with the deprecated MISSION_REQUEST even on MAVLink 2;
 * item 0 is home: an uploaded item 0 is accepted and ignored; read back, item 0 is the real home
-  (frame 0, AMSL). INT frames read back as their non-INT twins (5→0, 6→3, 11→10), NaN params
-  (allowed in a waypoint's yaw) as 0;
+  (frame 0, AMSL). Other items are kept as AP_Mission stores them (:func:`ap_store`): positional
+  commands with whole-centimetre truncated altitudes and frames 0/3/10 (INT twins 5/6/11 and
+  MISSION folded in), the rest in frame 0 with x = y = z = 0; only the params each command
+  stores, in its integer/float type (NaN → 0, a hold time 2.7 → 2); autocontinue 1;
 * MISSION_COUNT truncates the stored mission to ``count`` and each item replaces the stored one at
   its seq; a failure is not rolled back (the new items so far and the old ones after them stay);
 * wrong seq → ACK INVALID_SEQUENCE, transfer continues, request repeated after 1 s; unsupported
@@ -33,8 +35,10 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Literal
+
+import numpy as np
 
 from gdgaco_mav.link.mavlink import mavlink
 from gdgaco_mav.mission.items import MissionItem
@@ -141,6 +145,77 @@ def validate_item(item: MissionItem) -> int:
         if not math.isfinite(item.z):
             return mavlink.MAV_MISSION_INVALID_PARAM7
     return mavlink.MAV_MISSION_ACCEPTED
+
+
+# --- ArduPilot's mission storage (AP_Mission), modelled on its storage layout --------------------
+# ``mavlink_int_to_mission_cmd`` keeps per command a uint16 ``p1`` and up to 12 bytes of content
+# (a packed Location for positional commands: 24-bit altitude in cm, flags, lat/lon); the
+# read-back (``mission_cmd_to_mavlink_int``) starts from a zeroed packet (frame 0, x = y = z = 0,
+# autocontinue 1) and fills what the command stores. Calibrated against real ArduCopter/Rover
+# 4.7 SITL (tests/data/ardupilot-*-storage.tlog, sitl_tests/test_real_captures.py).
+
+#: AP_Mission::stored_in_location
+AP_STORED_IN_LOCATION = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 92, 94, 179, 189, 191, 201})
+
+
+def _cast(value: float, dtype) -> int:
+    """C's float → integer conversion on x86: via a 64-bit integer (NaN, overflow: INT_MIN), then
+    the low bytes of ``dtype``."""
+    f = np.float32(value)
+    with np.errstate(invalid="ignore", over="ignore"):
+        wide = np.array([f]).astype(np.int64)[0] if np.isfinite(f) and abs(f) < 2**62 else np.int64(-2**63)
+    return int(np.array([wide]).astype(dtype)[0])
+
+
+def _float(value: float) -> float:
+    return 0.0 if math.isnan(value) else float(np.float32(value))
+
+
+def ap_store(item: MissionItem) -> MissionItem:
+    """``item`` as ArduPilot stores it, in the form it reads it back (home handled by the caller)."""
+    c, p = item.command, item.params
+    p1 = 0
+    out = [0.0, 0.0, 0.0, 0.0]
+    ccw = False
+    if c in (16, 22, 30, 82, 92, 176, 179, 201):  # p1 = param1 (uint16)
+        p1 = _cast(p[0], np.uint16)
+        out[0] = float(p1)
+    elif c == 17:  # LOITER_UNLIM: radius in p1, direction flag
+        p1, ccw = _cast(abs(p[2]), np.uint16), p[2] < 0
+        out[2] = -float(p1) if ccw else float(p1)
+    elif c == 18:  # LOITER_TURNS: turns low byte, radius high byte
+        turns, radius = _cast(p[0], np.uint16), _cast(abs(p[2]), np.uint16)
+        p1, ccw = ((radius << 8) | (turns & 0xFF)) & 0xFFFF, p[2] < 0
+        out[0], out[2], out[3] = float(p1 & 0xFF), float(p1 >> 8) * (-1 if ccw else 1), float(p[3] > 0)
+    elif c == 19:  # LOITER_TIME
+        p1, ccw = _cast(p[0], np.uint16), p[2] < 0
+        out[0], out[2], out[3] = float(p1), -1.0 if ccw else 1.0, float(p[3] > 0)
+    elif c == 21:  # LAND: abort altitude in p1, yaw direction flag → param4 ±1
+        p1 = _cast(p[0], np.uint16)
+        out[0], out[3] = float(p1), -1.0 if p[3] < 0 else 1.0
+    elif c == 177:  # DO_JUMP: uint16 target, int16 repeat
+        out[0], out[1] = float(_cast(p[0], np.uint16)), float(_cast(p[1], np.int16))
+    elif c == 178:  # DO_CHANGE_SPEED: uint8 speed type, float speed, float throttle
+        out[0], out[1], out[2] = float(_cast(p[0], np.uint8)), _float(p[1]), _float(p[2])
+    elif c == 183:  # DO_SET_SERVO: uint8 channel, uint16 pwm
+        out[0], out[1] = float(_cast(p[0], np.uint8)), float(_cast(p[1], np.uint16))
+    elif c in (112, 114):  # CONDITION_DELAY / DISTANCE: float
+        out[0] = _float(p[0])
+    elif c == 115:  # CONDITION_YAW: float, float, int8, uint8
+        out = [_float(p[0]), _float(p[1]), float(_cast(p[2], np.int8)), float(_cast(p[3], np.uint8))]
+    elif c not in (20, 189, 191):  # other commands: not modelled field by field
+        out = [_float(v) for v in p]
+    frame, x, y, z = 0, 0, 0, 0.0
+    if c in AP_STORED_IN_LOCATION:
+        alt_cm = _cast(np.float32(item.z) * np.float32(100.0), np.int32)
+        alt_cm = ((alt_cm + (1 << 23)) & 0xFFFFFF) - (1 << 23)  # the packed 24-bit field
+        relative = item.frame in (3, 6, 10, 11)
+        terrain = item.frame in (10, 11)
+        frame = 10 if terrain else 3 if relative else 0
+        x, y, z = item.x, item.y, float(np.float32(alt_cm) * np.float32(0.01))
+    return MissionItem(seq=item.seq, frame=frame, command=c, current=0, autocontinue=1, param1=out[0],
+                       param2=out[1], param3=out[2], param4=out[3], x=x, y=y, z=z,
+                       mission_type=item.mission_type)
 
 
 @dataclass(slots=True)
@@ -272,6 +347,8 @@ class MissionServer:
         if self.has_home_item and item.seq == 0:
             lat, lon, alt = self.home()
             item = MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)
+        elif self.autopilot == "ardupilot":
+            item = ap_store(item)  # what AP_Mission keeps (and the vehicle flies)
         if item.seq < self.count:
             self.items[item.seq] = item
         else:
@@ -319,21 +396,16 @@ class MissionServer:
             item.param1, item.param2, item.param3, item.param4, item.x * scale, item.y * scale, item.z, 0)]
 
     def read_back(self, seq: int, *, as_int: bool = True) -> MissionItem:
-        """Item ``seq`` as this autopilot sends it back (home at 0 and frame rewrites applied)."""
+        """Item ``seq`` as this autopilot sends it back (ArduPilot: home at 0, the rest as
+        :func:`ap_store` stored it; PX4: INT frames when read with MISSION_REQUEST_INT)."""
         stored = self.items[seq]
         if self.has_home_item:
             if seq == 0:
                 lat, lon, alt = self.home()
                 return MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)
-            frame = _INT_TO_FLOAT_FRAME.get(stored.frame, stored.frame)
-        else:
-            frame = _FLOAT_TO_INT_FRAME.get(stored.frame, stored.frame) if as_int else stored.frame
-        params = stored.params
-        if self.has_home_item:  # AP_Mission keeps no NaN (an unset yaw etc.): it reads back as 0
-            params = tuple(0.0 if math.isnan(p) else p for p in params)
-        return MissionItem(seq=seq, frame=frame, command=stored.command, current=0,
-                           autocontinue=stored.autocontinue, param1=params[0], param2=params[1],
-                           param3=params[2], param4=params[3], x=stored.x, y=stored.y, z=stored.z)
+            return replace(stored, current=0)
+        frame = _FLOAT_TO_INT_FRAME.get(stored.frame, stored.frame) if as_int else stored.frame
+        return replace(stored, frame=frame, current=0)
 
     def _on_clear_all(self, msg, sysid, compid, now_s):
         if self._upload is not None or not self.can_clear():

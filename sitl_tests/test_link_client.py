@@ -27,7 +27,7 @@ def test_round_trip__ardupilot_missions_of_1_to_600_items_read_back_equal(start_
         back = client.download()
     assert len(back) == len(items) == n_route + 1 and len(back) <= 600
     assert list(back[1:]) == [as_read_back(it) for it in items[1:]]
-    assert ap.call(lambda core: core.mission.items[1:]) == items[1:]
+    assert ap.call(lambda core: core.mission.items[1:]) == [as_read_back(it) for it in items[1:]]
 
 
 @pytest.mark.parametrize("n", [1, 600])
@@ -67,7 +67,7 @@ def _lossy_uploads(ap, n_uploads: int, n_route: int, failures: list, done: list)
                     failures.append((k, exc.result))
                     continue
                 stored = ap.call(lambda core: list(core.mission.items[1:]))
-                if stored != items[1:]:
+                if stored != [as_read_back(it) for it in items[1:]]:
                     failures.append((k, "stored differs"))
                 done.append(k)
     except Exception as exc:  # collected and asserted in the test thread

@@ -40,7 +40,7 @@ def test_mavsdk__uploads_to_the_fake_autopilot_and_downloads_the_same_route(star
     finally:
         m.destroy()
     stored = ap.call(lambda core: list(core.mission.items))
-    assert stored[1:] == items[1:]
+    assert stored[1:] == [as_read_back(it) for it in items[1:]]
     assert len(back) == len(items)
     assert [(b.seq, b.frame, b.command, b.x, b.y, b.z) for b in back[1:]] == \
         [(r.seq, r.frame, r.command, r.x, r.y, r.z) for r in map(as_read_back, items[1:])]

@@ -216,7 +216,7 @@ def test_reupload_in_auto__keeps_seq_and_takes_the_new_item_at_once():
     moved = route(4, step_deg=0.003, lon0=8.51)
     assert g.upload(moved) == A.MAV_MISSION_ACCEPTED
     assert v.mode == "AUTO" and v.current_seq == 1
-    assert v._active == moved[1]  # flying to the new item 1 now
+    assert v._active == as_read_back(moved[1])  # flying to the new item 1 now
 
 
 def test_reupload_shorter_than_current_seq__finishes_the_old_item():
@@ -240,7 +240,7 @@ def test_partial_write_in_flight__takes_effect_at_once():
     got = g.send(A.MAVLink_mission_write_partial_list_message(1, 1, 1, 1, 0))
     assert types(got) == ["MISSION_REQUEST"] and got[0].seq == 1
     assert acks(g.send(item_int_msg(new1))) == [A.MAV_MISSION_ACCEPTED]
-    assert g.core.vehicle._active == new1 and g.core.mission.count == 5
+    assert g.core.vehicle._active == as_read_back(new1) and g.core.mission.count == 5
 
 
 def test_px4__in_flight_upload_jumps_to_the_closest_item():

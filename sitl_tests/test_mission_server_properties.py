@@ -8,7 +8,7 @@ import pytest
 from gdgaco_mav.link.mavlink import mavlink as A
 from gdgaco_mav.mission.items import MissionItem
 from sitl_tests.gcs import item_int_msg, route
-from sitl_tests.mock_mission import MissionServer, Px4MissionServer
+from sitl_tests.mock_mission import MissionServer, Px4MissionServer, ap_store
 
 pytestmark = pytest.mark.sitl
 
@@ -85,7 +85,7 @@ def test_ardupilot_server__any_sequence_keeps_a_contiguous_store_with_home_first
         now += 0.1
         server.update(now)
     assert _complete_upload(server, ROUTE, now) == A.MAV_MISSION_ACCEPTED
-    assert server.items[1:] == ROUTE[1:]
+    assert server.items[1:] == [ap_store(it) for it in ROUTE[1:]]
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -9,7 +9,7 @@ import pytest
 from gdgaco_mav.errors import MissionTransferError
 from gdgaco_mav.link.client import MissionClient
 from gdgaco_mav.link.connection import MavlinkLink
-from sitl_tests.gcs import RawGcs, route
+from sitl_tests.gcs import RawGcs, as_read_back, route
 
 pytestmark = pytest.mark.sitl
 
@@ -29,7 +29,7 @@ def test_signing__a_signed_link_uploads_an_unsigned_station_is_ignored(start_aut
         link.enable_signing(str(key_file), require_signing=True, timestamp_file=str(tmp_path / "ts"))
         link.wait_heartbeat(timeout_s=5)  # the fake's heartbeats are signed: accepted
         MissionClient(link).upload(items, verify=True)
-    assert ap.call(lambda core: core.mission.items[1:]) == items[1:]
+    assert ap.call(lambda core: core.mission.items[1:]) == [as_read_back(it) for it in items[1:]]
 
     with RawGcs(ap.url) as plain:  # no key: can read (pymavlink does not check), cannot command
         hb = plain.wait_heartbeat()

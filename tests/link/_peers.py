@@ -20,6 +20,7 @@ from typing import Any
 
 from gdgaco_mav.link.mavlink import mavlink, new_codec
 from gdgaco_mav.link.transfer import item_from_msg, item_to_msg
+from gdgaco_mav.link.verify import stored_item
 from gdgaco_mav.mission.items import MissionItem
 
 GCS = (255, 190)
@@ -188,8 +189,7 @@ class ArduPilotLikeServer:
             return self.items[seq]
         if seq == 0:
             return self.home
-        it = self.items[seq]
-        return replace(it, frame={5: 0, 6: 3, 11: 10}.get(it.frame, it.frame), current=0)
+        return stored_item(self.items[seq], autopilot="ardupilot")  # ArduPilot's storage rules
 
 
 class LossySim:
