@@ -1,0 +1,118 @@
+"""The source raster under the grid: bilinear/nearest heights, the guard surface, voids, plausible heights."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from affine import Affine
+
+from gdgaco_mav.errors import TerrainFileError
+from gdgaco_mav.geo import load_terrain
+from gdgaco_mav.geo.source import NEAREST_TIE_PX, bilinear, nearest, surface_of, upper
+from gdgaco_mav.geo.terrain import Terrain
+from gdgaco_mav.geo.frame import LocalFrame
+from tests.geo._synthetic import write_geotiff, write_hgt
+
+STEP = 1 / 1200  # 3 arc-seconds
+
+
+def _tif(tmp_path, z, *, west=8.0, north=46.05, nodata=None, name="t.tif"):
+    return write_geotiff(tmp_path / name, z, crs="EPSG:4326", transform=Affine(STEP, 0, west, 0, -STEP, north),
+                         nodata=nodata)
+
+
+def test_pointwise__bilinear_between_centres_nearest_with_ties_to_the_higher():
+    z = np.array([[0.0, 100.0], [0.0, 100.0]], dtype=np.float32)
+    assert bilinear(z, 0.5, 0.0) == pytest.approx(50.0)
+    assert nearest(z, 0.49, 0.0) == 0.0 and nearest(z, 0.51, 0.0) == 100.0
+    assert nearest(z, 0.5 - NEAREST_TIE_PX / 2, 0.0) == 100.0  # on the border: the higher pixel
+    assert upper(z, 0.3, 0.5) == pytest.approx(30.0) and upper(z, 0.6, 0.5) == 100.0
+
+
+def test_source_surface__is_the_file_not_the_resampled_grid(tmp_path):
+    z = np.full((40, 60), 500.0, dtype=np.float32)
+    z[:, 30] = 800.0  # a one-pixel ridge (64 m wide at 46 N) that the 92.6 m grid cannot hold
+    t = load_terrain([_tif(tmp_path, z)])
+    s = surface_of(t)
+    assert t.source is not None and t.source.heights_m.shape == (40, 60)
+    assert t.elevation_m.max() < 790.0
+    # the ridge line in local metres: pixel centre column 30
+    lat = 46.05 - 20.5 * STEP
+    lon = 8.0 + 30.5 * STEP
+    x, y, _ = t.frame.to_local(lat, lon)
+    assert float(s.height_at(x, y)) == pytest.approx(800.0, abs=0.5)
+    px, py = t.source.pixel_size_m
+    assert px == pytest.approx(64.3, abs=0.5) and py == pytest.approx(92.6, abs=0.3)
+    prof = s.profile((float(x) - 300.0, float(y)), (float(x) + 300.0, float(y)))
+    assert prof.surface_m.max() == 800.0 and np.all(np.diff(prof.x_m) <= s.step_m + 1e-9)
+    assert "source raster t.tif" in s.describe()
+
+
+def test_grid_uv__interpolated_lattice_matches_the_direct_transform(tmp_path):
+    rng = np.random.default_rng(1)
+    z = rng.uniform(100, 900, (300, 400)).astype(np.float32)
+    t = load_terrain([_tif(tmp_path, z)])
+    s = surface_of(t)
+    u, v = s.grid_uv(t)
+    rr, cc = np.meshgrid(np.arange(0, t.shape[0], 5), np.arange(0, t.shape[1], 3), indexing="ij")
+    ud, vd = s.uv(*t.cell_center_xy(rr, cc))
+    assert np.abs(ud - u[rr, cc]).max() < NEAREST_TIE_PX / 2 and np.abs(vd - v[rr, cc]).max() < NEAREST_TIE_PX / 2
+
+
+def test_guard_raster__raises_voids_and_dilates_by_the_lateral_margin(tmp_path):
+    z = np.full((30, 30), 100.0, dtype=np.float32)
+    z[15, 15] = 300.0
+    z[5, 5] = -32767  # a void, filled from its neighbours
+    t = load_terrain([_tif(tmp_path, z, nodata=-32767)])
+    s = surface_of(t)
+    g0 = s.guard_raster()
+    assert g0[15, 15] == 300.0 and g0[15, 16] == 100.0
+    assert s.raster.void_mask[5, 5] and g0[5, 5] == pytest.approx(100.0)
+    g = s.guard_raster(lateral_margin_m=40.0, void_extra_m=25.0)
+    assert g[5, 5] == pytest.approx(125.0)
+    # 40 m reaches the next pixel east-west (64 m pixels: 32 m to its edge), not north-south (46 m)
+    assert g[15, 16] == 300.0 and g[15, 14] == 300.0 and g[14, 15] == 100.0 and g[15, 17] == 100.0
+    assert s.guard_raster(lateral_margin_m=40.0, void_extra_m=25.0) is g  # cached
+
+
+def test_load_terrain__random_bytes_hgt_is_refused_naming_the_file(tmp_path):
+    rng = np.random.default_rng(0)
+    path = write_hgt(tmp_path / "N46E008.hgt", rng.integers(-32767, 32767, (1201, 1201)))
+    with pytest.raises(TerrainFileError, match=r"N46E008\.hgt: .* heights outside the plausible -500\.\.9000 m"):
+        load_terrain([path])
+
+
+@pytest.mark.parametrize("value", [1e30, -1e4, 12000.0])
+def test_load_terrain__implausible_heights_are_refused_naming_the_file(tmp_path, value):
+    z = np.full((20, 20), 300.0, dtype=np.float32)
+    z[3, 4] = value
+    path = _tif(tmp_path, z, name="odd.tif")
+    with pytest.raises(TerrainFileError, match="odd.tif: 1 heights outside the plausible"):
+        load_terrain([path])
+
+
+def test_load_terrain__a_plausible_extreme_and_a_declared_nodata_are_fine(tmp_path):
+    z = np.full((20, 20), 8848.0, dtype=np.float32)
+    z[0, 0] = -420.0
+    z[5, 5] = -1e30
+    t = load_terrain([_tif(tmp_path, z, nodata=-1e30)])
+    assert t.voids_filled >= 1 and float(t.elevation_m.max()) <= 8848.0
+
+
+def test_terrain__refuses_implausible_arrays():
+    with pytest.raises(ValueError, match="plausible"):
+        Terrain(elevation_m=np.full((3, 3), 1e30, dtype=np.float32), resolution_m=30.0, x_min_m=0.0,
+                y_max_m=90.0, frame=LocalFrame(origin_lat_deg=46.0, origin_lon_deg=8.0))
+
+
+def test_surface_of__an_array_terrain_is_its_own_source():
+    z = np.arange(12, dtype=np.float32).reshape(3, 4) * 10
+    t = Terrain(elevation_m=z, resolution_m=30.0, x_min_m=0.0, y_max_m=90.0,
+                frame=LocalFrame(origin_lat_deg=46.0, origin_lon_deg=8.0))
+    s = surface_of(t)
+    assert s.identity and surface_of(t) is s
+    x, y = t.cell_center_xy(np.array([0, 1, 2]), np.array([0, 2, 3]))
+    np.testing.assert_allclose(s.height_at(x, y), z[[0, 1, 2], [0, 2, 3]])
+    assert math.isclose(float(s.height_at(45.0, 75.0)), float(t.height_at(45.0, 75.0)))
