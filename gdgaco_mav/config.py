@@ -54,6 +54,14 @@ def shipped_dir() -> Path:
 _VALUE = dict(frozen=True, slots=True, kw_only=True)
 
 
+#: Limits on the sizes a configuration may ask for, checked when it is read (``ants = 100000000``
+#: asked for a 261 GiB allocation): the work and memory of one plan grow with each of them.
+MAX_ANTS = 10_000
+MAX_ITERATIONS = 100_000
+MAX_TIME_BUDGET_S = 3_600.0
+MAX_LAYERS = 200
+
+
 def _check(cond: bool, what: str) -> None:
     if not cond:
         raise ValueError(what)
@@ -111,7 +119,7 @@ class AirParams:
     def __post_init__(self) -> None:
         _check(0 < self.min_agl_m <= self.cruise_agl_m <= self.max_agl_m,
                "min_agl_m <= cruise_agl_m <= max_agl_m and min_agl_m > 0 required")
-        _check(self.layers >= 1, "layers: must be >= 1")
+        _check(1 <= self.layers <= MAX_LAYERS, f"layers: must be in 1..{MAX_LAYERS}")
         _check(self.climb_rate_m_s > 0 and self.descent_rate_m_s > 0, "climb/descent rates must be > 0")
         _check(self.end_action in ("land", "rtl"), "end_action: expected 'land' or 'rtl'")
         _check(self.lateral_margin_m >= 0 and self.void_extra_clearance_m >= 0,
@@ -249,14 +257,15 @@ class PlannerParams:
         _check(0 < self.tau_min < self.tau_max, "tau_min/tau_max: need 0 < tau_min < tau_max")
         _check(self.elite_weight >= 0, "elite_weight: must be >= 0")
         _check(self.heuristic in ("cost_to_go", "distance"), "heuristic: expected 'cost_to_go' or 'distance'")
-        _check(self.ants >= 1, "ants: must be >= 1")
-        _check(self.iterations >= 1, "iterations: must be >= 1")
+        _check(1 <= self.ants <= MAX_ANTS, f"ants: must be in 1..{MAX_ANTS}")
+        _check(1 <= self.iterations <= MAX_ITERATIONS, f"iterations: must be in 1..{MAX_ITERATIONS}")
         _check(0 < self.rho < 1, "rho: must be in (0, 1)")
         _check(0 < self.gain_lambda <= 1, "gain_lambda: must be in (0, 1]")
         _check(self.tau0 > 0, "tau0: must be > 0")
         _check(self.g1 >= 0 and self.g2 >= 0, "g1/g2: must be >= 0")
         _check(self.stall_iterations >= 1, "stall_iterations: must be >= 1")
-        _check(self.time_budget_s > 0, "time_budget_s: must be > 0")
+        _check(0 < self.time_budget_s <= MAX_TIME_BUDGET_S, f"time_budget_s: must be in (0, {MAX_TIME_BUDGET_S:g}]")
+        _check(0 <= self.alpha <= 20 and 0 <= self.beta <= 20, "alpha/beta: must be in [0, 20]")
         _check(0 <= self.energy_weight <= 1, "energy_weight: must be in [0, 1]")
 
 
@@ -551,6 +560,8 @@ def read_toml(path: Path) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays recursively
+        raise ConfigError(f"{path}: invalid TOML: nested too deeply") from None
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

@@ -23,7 +23,8 @@ import numpy as np
 from gdgaco_mav.config import PlannerParams, ThreatParams, VehicleProfile, load_vehicle
 from gdgaco_mav.errors import ConfigError, WorldFileError
 from gdgaco_mav.geo.terrain import Terrain
-from gdgaco_mav.world.obstacle_file import KINDS, MovingSpec, ObstacleSpec, materialise, parse_obstacle_tables, parse_obstacles
+from gdgaco_mav.world.obstacle_file import (KINDS, MAX_SPEED_M_S, MovingSpec, ObstacleSpec, materialise,
+                                            parse_obstacle_tables, parse_obstacles)
 from gdgaco_mav.world.obstacles import MovingObstacle, StaticObstacle
 from gdgaco_mav.world.tomlfile import Table, TomlDoc, table
 
@@ -54,6 +55,10 @@ class ReplanSettings:
         """``base`` with this section's re-plan overrides."""
         changes = {k: getattr(self, k) for k in ("iterations", "ants", "stall_iterations") if getattr(self, k)}
         return dataclasses.replace(base, **changes) if changes else base
+
+
+#: most simulation ticks one run may take (max_time_s / tick_s), checked when the file is read
+MAX_TICKS = 50_000
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -230,7 +235,7 @@ def _float_list(t: Table, key: str, n: int) -> tuple[float, ...] | None:
         return None
     if (not isinstance(v, list) or len(v) != n
             or any(isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) for a in v)):
-        raise t.error(key, f"expected a list of {n} numbers, got {v!r}")
+        raise t.error(key, f"expected a list of {n} finite numbers, got {repr(v)[:40]}")
     return tuple(float(a) for a in v)
 
 
@@ -264,8 +269,8 @@ def load_scenario(path: str | Path) -> Scenario:
             raise sc.error("vehicle", f"no such vehicle profile {vpath}")
         vehicle = str(vpath)
     rnd = _float_list(sc, "random_speed_m_s", 2) or (0.5, 1.2)
-    if not 0 < rnd[0] <= rnd[1]:
-        raise sc.error("random_speed_m_s", f"need 0 < low <= high, got {list(rnd)}")
+    if not 0 < rnd[0] <= rnd[1] <= MAX_SPEED_M_S:
+        raise sc.error("random_speed_m_s", f"need 0 < low <= high <= {MAX_SPEED_M_S:g}, got {list(rnd)}")
 
     te = table(doc, "terrain", required=True)
     te.check_keys({"files", "bounds_wgs84", "margin_m", "resolution_m"})
@@ -305,15 +310,20 @@ def load_scenario(path: str | Path) -> Scenario:
         margin_m=te.float("margin_m", 2000.0, lo=0.0),  # type: ignore[arg-type]
         resolution_m=te.float("resolution_m", None, lo=0.0, lo_open=True),
         start_lat_lon=_point(doc, "start"), goal_lat_lon=_point(doc, "goal"), obstacles=tuple(obstacles),
-        tick_s=sc.float("tick_s", 1.0, lo=0.0, lo_open=True),  # type: ignore[arg-type]
-        max_time_s=sc.float("max_time_s", 3600.0, lo=0.0, lo_open=True),  # type: ignore[arg-type]
+        # a tick shorter than 50 ms or a run longer than two days is not a scenario but a hang
+        # (tick_s = 1e-9 ran on silently): refused up front, as is more than MAX_TICKS ticks
+        tick_s=sc.float("tick_s", 1.0, lo=0.05, hi=60.0),  # type: ignore[arg-type]
+        max_time_s=sc.float("max_time_s", 3600.0, lo=0.0, lo_open=True, hi=172_800.0),  # type: ignore[arg-type]
         obstacle_speed=speed_mode,  # type: ignore[arg-type]
-        uniform_speed_m_s=sc.float("uniform_speed_m_s", 0.5, lo=0.0, lo_open=True),  # type: ignore[arg-type]
+        uniform_speed_m_s=sc.float("uniform_speed_m_s", 0.5, lo=0.0, lo_open=True, hi=MAX_SPEED_M_S),  # type: ignore[arg-type]
         random_speed_m_s=rnd,  # type: ignore[arg-type]
         threat=_build_located(table(doc, "threat"), ThreatParams),
         replan=_build_located(table(doc, "replan"), ReplanSettings),
         planner_params=_build_located(table(doc, "planner"), PlannerParams),
     )
+    if scen.max_time_s / scen.tick_s > MAX_TICKS:
+        raise sc.error("tick_s", f"max_time_s / tick_s = {scen.max_time_s / scen.tick_s:.0f} ticks, at most "
+                                 f"{MAX_TICKS} (raise tick_s or lower max_time_s)")
     if speed_mode != "scripted":
         for m in scen.moving_specs:
             if m.horizontal_speed_m_s == 0.0:
