@@ -111,6 +111,7 @@ class AutopilotCore:
     traffic: TrafficSource | None = None
     truth_sink: Callable[[dict], None] | None = None
     interferer: bool = False
+    storage_ready_s: float | None = None  #: see build_core
     # --- state ---
     streams: dict[int, float] = field(default_factory=dict)
     _last_sent: dict[int, float] = field(default_factory=dict)
@@ -142,11 +143,16 @@ class AutopilotCore:
     def _text(self, severity: int, text: str) -> Out:
         return (self.component_id, mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
 
+    def _start(self, now_s: float) -> None:
+        self._t0 = now_s
+        if self.storage_ready_s is not None and self.autopilot == "ardupilot":
+            self.mission.ready_at_s = now_s + self.storage_ready_s
+
     # --- input -------------------------------------------------------------------------------
     def handle(self, msg: object, sysid: int, compid: int, now_s: float) -> list[Out]:
         """One received message (already addressed-checked by :meth:`is_for_me`)."""
         if self._t0 is None:
-            self._t0 = now_s
+            self._start(now_s)
         kind = msg.get_type()
         if kind.startswith("MISSION_") and kind not in ("MISSION_SET_CURRENT",):
             return [(self.component_id, m) for m in self.mission.handle(msg, sysid, compid, now_s)]
@@ -248,7 +254,7 @@ class AutopilotCore:
     def tick(self, now_s: float) -> list[Out]:
         """Advance to ``now_s``: vehicle, mission timers, streams, ADS-B, truth."""
         if self._t0 is None:
-            self._t0 = now_s
+            self._start(now_s)
         if self._last_tick is None:
             self._last_tick = now_s
         dt_wall = max(0.0, now_s - self._last_tick)
@@ -422,14 +428,17 @@ class AutopilotCore:
     def _adsb(self, now_s: float, *, force: bool = False) -> list[Out]:
         if self.traffic is None:
             return []
+        # 1-2 Hz in *simulated* time (a receiver hears the traffic at its own rate): a --speedup
+        # sends them that much faster on the wall clock, so the traffic table is never starved
         interval = min(max(self.streams.get(MSG_ADSB_VEHICLE, 1.0), 0.5), 1.0)
+        sim_now = self.vehicle.sim_time_s
         out: list[Out] = []
         movers = self.traffic.moving_obstacles
-        for i, state in enumerate(self.traffic.traffic_at(self.vehicle.sim_time_s)):
+        for i, state in enumerate(self.traffic.traffic_at(sim_now)):
             due = self._adsb_due.get(i, -math.inf)
-            if force or now_s >= due:
+            if force or sim_now >= due:
                 # spread the targets over the interval, like a receiver relaying as they come in
-                self._adsb_due[i] = now_s + interval if due > -math.inf else now_s + interval * (i + 1) / 8
+                self._adsb_due[i] = sim_now + interval if due > -math.inf else sim_now + interval * (i + 1) / 8
                 height = getattr(movers[i], "height_m", None) if i < len(movers) else None
                 ground = height is not None and math.isinf(height)  # a column: ground traffic
                 out.append((self.adsb_component_id, adsb_message(state, ground=ground)))
@@ -481,8 +490,11 @@ class AutopilotCore:
             for ob in self.traffic.moving_obstacles:
                 d = float(ob.signed_distance_at(v.sim_time_s, v.x_m, v.y_m, v.z_m)) - radius
                 ox, oy, oz = (float(c) for c in ob.position_at(v.sim_time_s))
+                olat, olon, _ = self.vehicle.frame.to_geodetic(ox, oy, oz)
                 separations.append(dict(id=ob.id, separation_m=round(d, 3),
-                                        distance_m=round(math.dist((ox, oy, oz), (v.x_m, v.y_m, v.z_m)), 3)))
+                                        distance_m=round(math.dist((ox, oy, oz), (v.x_m, v.y_m, v.z_m)), 3),
+                                        lat_deg=round(float(olat), 7), lon_deg=round(float(olon), 7),
+                                        alt_amsl_m=round(oz, 1)))
         rec["separations"] = separations
         rec["min_separation_m"] = min((s["separation_m"] for s in separations), default=None)
         statics = self.traffic.static_obstacles if self.traffic is not None else ()
@@ -499,8 +511,10 @@ def build_core(*, profile: VehicleProfile, frame: LocalFrame, home_xy: tuple[flo
                ground_height: Callable[[float, float], float], autopilot: Autopilot = "ardupilot",
                traffic: TrafficSource | None = None, speedup: float = 1.0, ekf_delay_s: float = 2.0,
                nacks: Sequence[tuple[int, int]] = (), interferer: bool = False,
-               truth_sink: Callable[[dict], None] | None = None, system_id: int = 1) -> AutopilotCore:
-    """Wire a mission server, a vehicle and the core together."""
+               truth_sink: Callable[[dict], None] | None = None, system_id: int = 1,
+               storage_ready_s: float | None = None) -> AutopilotCore:
+    """Wire a mission server, a vehicle and the core together. ``storage_ready_s``: the mission
+    storage answers NO_SPACE until this long after the first tick (ArduPilot while booting)."""
     holder: dict[str, Vehicle] = {}
 
     def home() -> tuple[int, int, float]:
@@ -520,4 +534,4 @@ def build_core(*, profile: VehicleProfile, frame: LocalFrame, home_xy: tuple[flo
     server.changed = vehicle.on_mission_changed
     return AutopilotCore(vehicle=vehicle, mission=server, autopilot=autopilot, speedup=speedup,
                          ekf_delay_s=ekf_delay_s, traffic=traffic, truth_sink=truth_sink,
-                         interferer=interferer, system_id=system_id)
+                         interferer=interferer, system_id=system_id, storage_ready_s=storage_ready_s)

@@ -236,6 +236,10 @@ class MissionServer:
     _upload: _Upload | None = None
     #: transfers finished, by result name (for tests and the truth log)
     results: list[int] = field(default_factory=list)
+    #: until this time the mission storage is not initialised: ArduPilot answers an upload with
+    #: STATUSTEXT "Only 0 items are supported" and NO_SPACE (real SITL: until "ArduPilot Ready",
+    #: ~1 s wall at --speedup 8 after start, tests/data/ardupilot-copter-boot.tlog); None = ready
+    ready_at_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.timing is None:
@@ -303,6 +307,8 @@ class MissionServer:
         if self._upload is not None and (sysid, compid) != (self._upload.sysid, self._upload.compid):
             return [self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)]
         self._upload = None
+        if self.ready_at_s is not None and now_s < self.ready_at_s and msg.count > 0:
+            return [self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE), _statustext(6, "Only 0 items are supported")]
         if msg.count > self.timing.max_items:
             return [self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE)]
         del self.items[msg.count:]  # truncate: not rolled back if the upload fails later

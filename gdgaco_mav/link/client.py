@@ -35,13 +35,19 @@ ProgressCallback = Callable[[Progress], None]
 #: wait at most this long in one recv, so progress and heartbeats keep flowing
 _MAX_WAIT_S = 0.1
 
+#: upload refusals that mean "not ready yet, ask again later" (retried by :meth:`MissionClient.upload`)
+NOT_READY_RESULTS = frozenset({MissionResult.NO_SPACE, MissionResult.DENIED})
+
 
 class MissionClient:
     """Mission upload/download/clear/set-current/partial-write over one link, one at a time."""
 
     def __init__(self, link: Any, *, params: LinkParams | None = None, timeout_s: float | None = None,
-                 item_timeout_s: float | None = None, retries: int | None = None) -> None:
+                 item_timeout_s: float | None = None, retries: int | None = None,
+                 not_ready_retries: int = 6, not_ready_wait_s: float = 2.0) -> None:
         self.link = link
+        self.not_ready_retries = not_ready_retries  #: see :meth:`upload`
+        self.not_ready_wait_s = not_ready_wait_s
         if params is None:
             params = LinkParams()
         kw: dict[str, Any] = dict(timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
@@ -100,17 +106,58 @@ class MissionClient:
     # --- operations ---------------------------------------------------------------------------
     def upload(self, mission: Mission | Sequence[MissionItem], *, verify: bool = False,
                progress: ProgressCallback | None = None,
-               mission_type: int = MAV_MISSION_TYPE_MISSION) -> TransferOutcome:
-        """Upload all items; with ``verify`` (or when the final ACK was lost) read back and compare."""
+               mission_type: int = MAV_MISSION_TYPE_MISSION, not_ready_retries: int | None = None,
+               not_ready_wait_s: float | None = None) -> TransferOutcome:
+        """Upload all items; with ``verify`` (or when the final ACK was lost) read back and compare.
+
+        A refusal a vehicle gives while it is not ready (:data:`NOT_READY_RESULTS`: ArduPilot
+        answers NO_SPACE until its mission storage is initialised, about a second after boot —
+        retried only while the vehicle has no home; DENIED while another transfer runs) is retried
+        after ``not_ready_wait_s``, at most ``not_ready_retries`` times, each logged with the
+        reason; then the last error is raised saying how often and for how long."""
         if isinstance(mission, Mission):
             items, autopilot = tuple(mission.items), mission.autopilot
         else:
             items, autopilot = tuple(mission), self.autopilot()
-        outcome = self._checked(self.machine.start_upload(self.link.clock(), items, mission_type=mission_type),
-                                progress)
+        retries = self.not_ready_retries if not_ready_retries is None else not_ready_retries
+        wait_s = self.not_ready_wait_s if not_ready_wait_s is None else not_ready_wait_s
+        t0 = self.link.clock()
+        attempt = 0
+        while True:
+            attempt += 1
+            try:
+                outcome = self._checked(self.machine.start_upload(self.link.clock(), items,
+                                                                  mission_type=mission_type), progress)
+                break
+            except MissionTransferError as exc:
+                if exc.result not in NOT_READY_RESULTS or (
+                        exc.result is MissionResult.NO_SPACE and self.link.telemetry.state.has_home):
+                    raise  # a vehicle with a home that says NO_SPACE means it: the mission is too long
+                why = self._not_ready_reason(exc.result)
+                if attempt > retries:
+                    raise MissionTransferError(
+                        f"{exc} — refused {attempt} times over {self.link.clock() - t0:.0f} s ({why})",
+                        result=exc.result) from None
+                log.warning("upload refused with %s (%s): retrying in %g s (retry %d of %d)",
+                            exc.result.mav_name, why, wait_s, attempt, retries)
+                self._pump(wait_s)
         if verify or outcome.ack_lost:
             self.verify(items, autopilot=autopilot, mission_type=mission_type)
         return outcome
+
+    def _not_ready_reason(self, result: MissionResult) -> str:
+        if result is MissionResult.DENIED:
+            return "another mission transfer is in progress on the vehicle"
+        s = self.link.telemetry.state
+        if not s.has_home:
+            return "the vehicle has no home yet: its mission storage is not ready shortly after boot"
+        return "mission storage not ready (ArduPilot says NO_SPACE for a few seconds after boot)"
+
+    def _pump(self, duration_s: float) -> None:
+        """Keep the link alive (heartbeats, telemetry) for ``duration_s``."""
+        end = self.link.clock() + duration_s
+        while self.link.clock() < end:
+            self.link.recv(min(_MAX_WAIT_S, max(0.0, end - self.link.clock())))
 
     def verify(self, items: Sequence[MissionItem], *, autopilot: str | None = None,
                mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
