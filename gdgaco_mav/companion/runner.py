@@ -16,9 +16,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from gdgaco_mav.companion.daemon import Daemon, DaemonState
+from gdgaco_mav.companion.daemon import Daemon, DaemonState, Upload
+from gdgaco_mav.companion.events import EventSink, null_sink
 from gdgaco_mav.errors import LinkError
 from gdgaco_mav.link.vehicle import VehicleControl, resume_seq
+from gdgaco_mav.world.threat import protected
 from gdgaco_mav.world.traffic import TrafficTable
 
 log = logging.getLogger(__name__)
@@ -36,8 +38,12 @@ class RunSummary:
 
 class Runner:
     def __init__(self, daemon: Daemon | None, link, client, table: TrafficTable | None, *, clock: Callable[[], float],
-                 wall_clock: Callable[[], float] = time.monotonic, tick_s: float = 0.2) -> None:
+                 wall_clock: Callable[[], float] = time.monotonic, tick_s: float = 0.2,
+                 events: EventSink = null_sink, dry_run: bool = False) -> None:
         self.daemon = daemon
+        self.events = events  #: upload / replan events (docs/events.md)
+        self.dry_run = dry_run  #: ``client`` writes nothing (a DryRunClient): uploads are recorded, not sent
+        self._trigger_wall: float | None = None  #: wall time of the tick that started the pending re-plan
         self.link = link
         self.client = client
         self.table = table
@@ -45,6 +51,12 @@ class Runner:
         self.wall = wall_clock
         self.tick_s = tick_s
         self.uploads = 0  #: verified uploads
+        self.vehicle = VehicleControl(link, on_message=self._ingest)
+
+    def attach(self, link, client) -> None:
+        """Carry on over a new link (after a reconnect): the daemon, its mission and the tracks stay."""
+        self.link = link
+        self.client = client
         self.vehicle = VehicleControl(link, on_message=self._ingest)
 
     def pump(self, duration_s: float) -> None:
@@ -60,6 +72,7 @@ class Runner:
         now = self.clock()
         reports = self.link.telemetry.drain_traffic()
         if self.table is not None:  # None until the local frame is known (reports dropped)
+            self.table.set_home_altitude(self.link.telemetry.state.home_alt_amsl_m)  # sources "above home"
             for r in reports:
                 self.table.ingest(r, now)
 
@@ -75,21 +88,71 @@ class Runner:
 
     def tick(self) -> None:
         assert self.daemon is not None and self.table is not None
+        t_tick = self.wall()
         now = self.clock()
         vs = self.link.telemetry.state
-        actions = self.daemon.step(now, vs, self.table.obstacles(now))
+        # ADS-B carries no size: each track is its protected volume (AVD_F_DIST_XY / _Z cylinder)
+        actions = self.daemon.step(now, vs, protected(self.table.obstacles(now), self.table.params))
+        if self._trigger_wall is None and (self.daemon.state == DaemonState.REPLANNING
+                                           or any(a.reason == "replan" for a in actions)):
+            self._trigger_wall = t_tick  # the tick that saw the threat (and started the re-plan)
         for a in actions:
-            ok, detail = True, ""
-            try:
-                self.client.upload(a.mission, verify=True)
-                # the DO items before the first new waypoint (DO_CHANGE_SPEED) run too: planned speed
-                self.client.set_current(resume_seq(a.mission.items, a.first_seq))
-            except LinkError as exc:  # MissionTransferError included
-                ok, detail = False, str(exc)
-            self._ingest()
-            self.daemon.upload_done(self.clock(), ok, self.link.telemetry.state, detail)
-            if ok:
-                self.uploads += 1
+            if isinstance(a, Upload):
+                self._carry_out(a)
+            else:
+                self._command_action(a)
+
+    def _command_action(self, a) -> None:
+        """A safe action or a resume of the policy, as flight-mode changes (BRAKE/LOITER/HOLD/RTL/LAND,
+        AUTO to resume). Climb/descend need a position target and are flown as BRAKE here."""
+        kind = getattr(a, "kind", "resume")
+        mode = {"brake": "BRAKE", "loiter": "LOITER", "hold": "HOLD", "rtl": "RTL", "land": "LAND",
+                "climb": "BRAKE", "descend": "BRAKE", "resume": "AUTO"}.get(kind, "BRAKE")
+        result = "dry_run"
+        if not self.dry_run:
+            is_air = getattr(getattr(self.daemon, "p", None), "is_air", None)
+            for m in (mode, "LOITER") if mode == "BRAKE" else (mode,):  # no BRAKE (older firmware): LOITER holds too
+                try:
+                    self.vehicle.set_mode(m, is_air=is_air)
+                    result, mode = "accepted", m
+                    break
+                except LinkError as exc:
+                    if "connection closed" in str(exc):
+                        raise
+                    result = f"refused: {exc}"
+        self.events("action", action=kind, mode=mode, reason=getattr(a, "reason", ""), result=result)
+
+    def _carry_out(self, a) -> None:
+        """Upload (ACK timed), verify by read-back, set the current item; events; tell the daemon."""
+        assert self.daemon is not None
+        ok, detail, verified, ack_s = True, "", False, None
+        t0 = self.wall()
+        try:
+            outcome = self.client.upload(a.mission, verify=False)
+            ack_s = self.wall() - t0
+            if not self.dry_run:
+                if not getattr(outcome, "ack_lost", False):  # (a lost ACK was verified by upload itself)
+                    self.client.verify(a.mission.items, autopilot=a.mission.autopilot)
+                verified = True
+            # the DO items before the first new waypoint (DO_CHANGE_SPEED) run too: planned speed
+            self.client.set_current(resume_seq(a.mission.items, a.first_seq))
+        except LinkError as exc:  # MissionTransferError included
+            ok, detail = False, str(exc)
+            res = getattr(exc, "result", None)
+            rname = str(getattr(res, "name", "link_error")).lower()
+        self._ingest()
+        self.daemon.upload_done(self.clock(), ok, self.link.telemetry.state, detail)
+        if ok:
+            self.uploads += 1
+        self.events("upload", reason=a.reason, result="ok" if ok else rname, items=len(a.mission.items),
+                    time_s=self.wall() - t0, ack_s=ack_s, verified=verified, dry_run=self.dry_run,
+                    first_seq=a.first_seq, error=detail or None, route=mission_route(a.mission))
+        if ok and a.reason in ("replan", "retry") and self._trigger_wall is not None:
+            self.events("replan", reason=getattr(self.daemon, "last_replan_reason", "") or "HIGH threat",
+                        trigger_to_ack_s=(t0 + (ack_s or 0.0)) - self._trigger_wall, items=len(a.mission.items))
+            self._trigger_wall = None
+        elif ok:
+            self._trigger_wall = None
 
     def run(self, *, max_time_s: float | None = None, until_mission: bool = False) -> RunSummary:
         """Tick until DONE (or, with ``until_mission``, until a mission is on the vehicle), or
@@ -123,3 +186,11 @@ class Runner:
         active = self.daemon.active
         self.vehicle.start_mission(self.client, active.mission, is_air=is_air,
                                    first_seq=resume_seq(active.mission.items, active.first_seq))
+
+
+def mission_route(mission) -> list[list[float]]:
+    """[lat, lon, alt] of the mission's route items that carry a position (what went to the vehicle)."""
+    from gdgaco_mav.mission.items import e7_to_deg
+
+    return [[round(e7_to_deg(it.x), 7), round(e7_to_deg(it.y), 7), round(float(it.z), 1)]
+            for it in mission.route_items if it.command < 95 and not (it.x == 0 and it.y == 0)]

@@ -218,6 +218,17 @@ DEFAULT_STREAMS: dict[int, float] = {
 }
 
 
+#: STATUSTEXT.text holds 50 bytes (MAVLink common.xml)
+STATUSTEXT_MAX_BYTES = 50
+
+
+def statustext_message(text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Any:
+    """STATUSTEXT for the ground station: ``text`` as ASCII (others become ``?``: pymavlink, QGC and
+    Mission Planner decode the field as ASCII) cut to the 50-byte field; ``severity`` a MAV_SEVERITY."""
+    raw = text.encode("ascii", errors="replace")[:STATUSTEXT_MAX_BYTES]
+    return mavlink.MAVLink_statustext_message(int(severity), raw, 0, 0)
+
+
 def message_interval_command(target_system: int, target_component: int, msg_id: int, rate_hz: float) -> Any:
     """COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL (param2 in µs; 0 Hz → -1 = stop the stream)."""
     interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
