@@ -67,3 +67,41 @@ def integer(minimum: int) -> Callable[[str], int]:
 
     parse.__name__ = "integer"
     return parse
+
+
+TRAFFIC_REFERENCES = ("reported", "amsl", "qnh", "pressure", "wgs84_ellipsoid", "home")
+
+
+def traffic_source(text: str) -> dict:
+    """``SYS[:COMP]=REFERENCE[+-OFFSET]`` (``1=home``, ``1:156=amsl+584``, ``7=reported-12.5``):
+    a traffic source's altitude reference and offset in metres, as ``[[traffic.sources]]`` holds them."""
+    head, sep, tail = text.partition("=")
+    sys_s, _, comp_s = head.partition(":")
+    ref, offset = tail, 0.0
+    for sign in ("+", "-"):
+        if sign in tail:
+            ref, _, off = tail.partition(sign)
+            vals = _floats(off)
+            offset = vals[0] * (1 if sign == "+" else -1) if vals and len(vals) == 1 else math.nan
+            break
+    try:
+        sys_id, comp_id = int(sys_s), int(comp_s or 0)
+    except ValueError:
+        sys_id = comp_id = -1
+    if not sep or not (0 <= sys_id <= 255 and 0 <= comp_id <= 255) or ref not in TRAFFIC_REFERENCES \
+            or not math.isfinite(offset):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected SYS[:COMP]=REFERENCE[+OFFSET] with REFERENCE one of {', '.join(TRAFFIC_REFERENCES)} "
+            "(e.g. 1=home for ArduPilot SITL's traffic simulator)")
+    return dict(system=sys_id, component=comp_id, altitude_reference=ref, altitude_offset_m=offset)
+
+
+def icao_address(text: str) -> int:
+    """A 24-bit ICAO address in hex (``ABC123`` or ``0xABC123``)."""
+    try:
+        v = int(text, 16)
+    except ValueError:
+        v = -1
+    if not 0 < v <= 0xFFFFFF:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a 24-bit ICAO address in hex (e.g. ABC123)")
+    return v

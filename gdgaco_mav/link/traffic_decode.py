@@ -29,7 +29,7 @@ from typing import Any
 
 from gdgaco_mav.errors import LinkError, TrafficDecodeError
 from gdgaco_mav.link.mavlink import mavlink
-from gdgaco_mav.world.traffic import Altitude, AltitudeDatum, TrafficObservation
+from gdgaco_mav.world.traffic import Altitude, AltitudeDatum, TrafficObservation, TrafficTable
 
 log = logging.getLogger(__name__)
 
@@ -201,3 +201,22 @@ def own_icao_from_param(value: float | None) -> int | None:
         return None
     icao = int(value)
     return icao if 0 < icao <= 0xFFFFFF and icao == value else None
+
+
+def traffic_table(frame: Any, cfg: Any, *, home_alt_amsl_m: float | None = None, link: Any = None,
+                  param_timeout_s: float = 1.0) -> TrafficTable:
+    """The companion's :class:`TrafficTable`: ``cfg.threat`` and ``cfg.traffic`` settings, the
+    vehicle's home altitude (for sources whose heights are above home), and the own ICAO address
+    from ``[traffic] own_icao`` and, with ``own_icao_from_autopilot`` and a ``link``, from the
+    autopilot's ``ADSB_ICAO_ID`` parameter (one PARAM_REQUEST_READ; skipped when unanswered)."""
+    table = TrafficTable(frame, params=cfg.threat, traffic=cfg.traffic, home_alt_amsl_m=home_alt_amsl_m)
+    if link is not None and cfg.traffic.own_icao_from_autopilot:
+        icao = own_icao_from_param(request_param(link, ICAO_PARAM, timeout_s=param_timeout_s))
+        if icao is not None:
+            table.add_own_icao(icao)
+            log.info("own ship: ICAO %06X (autopilot %s)", icao, ICAO_PARAM)
+        else:
+            log.info("own ship: the autopilot reported no %s", ICAO_PARAM)
+    if table.own_icaos:
+        log.info("own ship ICAO address(es): %s", ", ".join(f"{i:06X}" for i in sorted(table.own_icaos)))
+    return table

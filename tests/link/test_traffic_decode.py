@@ -101,3 +101,69 @@ def test_remote_id__direction_between_360_and_the_sentinel_is_an_error():
                                          (2.0 ** 24, None), (12.5, None), (math.nan, None)])
 def test_own_icao_from_the_adsb_icao_id_parameter(value, icao):
     assert own_icao_from_param(value) == icao
+
+
+class _ParamLink:
+    """A link whose autopilot answers PARAM_REQUEST_READ ADSB_ICAO_ID (or stays silent)."""
+
+    target_system, target_component = 1, 1
+
+    def __init__(self, value):
+        self.value, self.t, self.sent, self._queue = value, 0.0, [], []
+
+    def clock(self):
+        return self.t
+
+    def send(self, msg):
+        self.sent.append(msg)
+        if msg.get_type() == "PARAM_REQUEST_READ" and self.value is not None:
+            self._queue.append(mav.MAVLink_param_value_message(b"ADSB_ICAO_ID", self.value, 6, 900, 12))
+
+    def recv(self, timeout_s):
+        self.t += timeout_s
+        return self._queue.pop(0) if self._queue else None
+
+
+def test_traffic_table__own_icao_from_the_autopilot_parameter_and_the_config():
+    import dataclasses
+
+    from gdgaco_mav.config import Config, TrafficParams
+    from gdgaco_mav.geo.frame import LocalFrame
+    from gdgaco_mav.link.traffic_decode import traffic_table
+    from gdgaco_mav.world.traffic import Outcome
+
+    frame = LocalFrame(origin_lat_deg=-35.36, origin_lon_deg=149.16)
+    cfg = dataclasses.replace(Config(), traffic=TrafficParams(own_icao=0x000001))
+    link = _ParamLink(float(0xABC123))
+    table = traffic_table(frame, cfg, link=link)
+    assert link.sent[0].param_id == "ADSB_ICAO_ID" and table.own_icaos == {0x000001, 0xABC123}
+    own = decode_adsb(adsb_msg())  # ICAO ABC123
+    assert table.ingest(own, 0.0) is Outcome.OWN and table.tracks(0.0) == []
+    silent = _ParamLink(None)
+    assert traffic_table(frame, cfg, link=silent, param_timeout_s=0.5).own_icaos == {0x000001}
+    assert silent.t >= 0.5  # waited its bounded time, then went on
+
+
+def test_companion_traffic_options_override_the_config():
+    import argparse
+
+    from gdgaco_mav.commands._args import traffic_source
+    from gdgaco_mav.commands._trafficargs import add_traffic_arguments, with_traffic_args
+    from gdgaco_mav.config import load_config
+    from gdgaco_mav.errors import UsageError
+
+    p = argparse.ArgumentParser()
+    add_traffic_arguments(p)
+    args = p.parse_args(["--traffic-source", "1=home", "--traffic-source", "1:156=amsl+584", "--own-icao", "abc123",
+                         "--geoid-undulation", "47.5"])
+    cfg = with_traffic_args(load_config(), args)
+    t = cfg.traffic
+    assert t.own_icao == 0xABC123 and t.geoid_undulation_m == 47.5 and t.qnh_hpa is None
+    assert [(s.system, s.component, s.altitude_reference, s.altitude_offset_m) for s in t.sources] == \
+        [(1, 0, "home", 0.0), (1, 156, "amsl", 584.0)]
+    assert traffic_source("7=reported-12.5")["altitude_offset_m"] == -12.5
+    for bad in ("1", "1=bogus", "300=home", "1=home+x", "a:b=home"):
+        with pytest.raises(argparse.ArgumentTypeError, match="SYS\\[:COMP\\]=REFERENCE"):
+            traffic_source(bad)
+    with pytest.raises(UsageError, match="geoid_undulation_m"):
+        with_traffic_args(load_config(), p.parse_args(["--geoid-undulation", "500"]))
