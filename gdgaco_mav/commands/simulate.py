@@ -42,6 +42,14 @@ def run(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.scenario)
     terrain = sc.load_terrain()
+    if terrain.latlon_to_cell(*sc.start_lat_lon, what="[start]") == terrain.latlon_to_cell(*sc.goal_lat_lon,
+                                                                                          what="[goal]"):
+        from gdgaco_mav.errors import UsageError
+
+        # the rule of every command (gdgaco_mav/errors.py): a request the planner refuses is bad
+        # input, exit 2 -- as `plan` says for the same start and goal
+        raise UsageError(f"{args.scenario}: [start] and [goal] lie in the same cell: start_equals_goal "
+                         f"(the planner refuses the request)")
     base = sc.seed if args.seed is None else args.seed
     results = []
     for i in range(args.runs):

@@ -665,7 +665,15 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
         frame, (x0, y0, x1, y1), label = _area_of_interest(groups, bounds_wgs84, start_goal, margin_m)
         native = min(_native_resolution_m(g, frame) for g in groups)
         res = float(resolution_m) if resolution_m is not None else native
+        if start_goal is not None and margin_m < 1.5 * res:
+            # start and goal must lie inside a cell, not on the edge of the grid: a margin under
+            # a cell (--margin 0.5, --resolution 5000) said "the start is outside the terrain"
+            frame, (x0, y0, x1, y1), label = _area_of_interest(groups, bounds_wgs84, start_goal, 1.5 * res)
         width, height = x1 - x0, y1 - y0
+        if (width / res) * (height / res) > MAX_CELLS:  # before any integer: 1e-300 m made 600 digits
+            n = (width / res) * (height / res)
+            raise UsageError(f"resolution_m {res:g} gives {f'about {n:.3g}' if math.isfinite(n) else 'too many'} "
+                             f"cells, more than {MAX_CELLS}")
         nx, ny = int(math.floor(width / res + 1e-9)), int(math.floor(height / res + 1e-9))
         if nx < 1 or ny < 1:
             raise TerrainBoundsError(
