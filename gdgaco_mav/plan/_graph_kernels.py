@@ -1,7 +1,8 @@
 """Numba kernels on the planner's fixed-degree graph (arrays and scalars only).
 
 The graph is held as ``nbr[n, D]`` (int32 neighbour node id, -1 where there is no allowed edge)
-and ``cost[n, D]`` (float64, the objective of an edge; +inf where there is no edge). The
+and ``cost[n, D]`` (float32, the objective of an edge; +inf where there is no edge; sums of costs
+are accumulated in float64). The
 neighbour structure is symmetric: ``nbr[i, d] == j`` iff ``nbr[j, opp[d]] == i``.
 
 Node ids are ``(row * nx + col) * L + layer``; cell centres follow :class:`Terrain`:
