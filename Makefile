@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-fast bench missions experiments clean
+.PHONY: setup demo demo-offline test test-fast bench missions experiments clean
 
 setup: $(STAMP)
 
@@ -14,7 +14,14 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install --quiet -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
+# The main job: the companion daemon flies a copter against the fake autopilot with a crossing
+# ADS-B intruder, events live, picture at the end (sitl_tests/demo.py, docs/service.md).
 demo: $(STAMP)
+	@mkdir -p out
+	$(BIN)/python -m sitl_tests.demo --out out
+
+# Offline planning: terrain picture, a mission file for QGroundControl, report and picture.
+demo-offline: $(STAMP)
 	@mkdir -p out
 	$(BIN)/gdgaco-mav terrain gdgaco_mav/data/taunus_srtm3_N50E008_crop.tif --plot out/terrain.png
 	$(BIN)/gdgaco-mav plan --dem gdgaco_mav/data/taunus_srtm3_N50E008_crop.tif --start 50.20,8.47 --goal 50.15,8.60 \

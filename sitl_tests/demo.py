@@ -67,6 +67,19 @@ def _start_traffic_clock_at_takeoff(ap, world) -> bool:
     return bool(ap.call(shift))
 
 
+def _warm_up(out: Path) -> None:
+    """Compile the planner's kernels before the clock runs (a fresh clone's first plan spends several
+    seconds in numba; the cache on disk makes every later process start warm): the same route
+    planned offline, which is also what ``make demo-offline`` does."""
+    from gdgaco_mav.cli import main as cli
+
+    t = time.monotonic()
+    cli(["plan", "--dem", str(DEM), "--start", "50.12,8.50", "--goal", GOAL, "--vehicle", "copter",
+         "--margin", "1000", "--resolution", "90", "--out", str(out / "demo_offline.plan"), "--quiet"])
+    print(f"planner warm ({time.monotonic() - t:.1f} s; offline mission of the same route: "
+          f"{out / 'demo_offline.plan'})", flush=True)
+
+
 def sped_up_profile(out: Path, speedup: float, name: str = "copter") -> Path:
     """A shipped vehicle profile with the plan-age limit stretched by a simulator's speed-up: at 30x
     one 0.2 s tick of the daemon is already 6 simulated seconds, and a 0.3 s plan 9 s, older than the
@@ -137,11 +150,12 @@ def draw(out_png: Path, events: list[dict], truth: list[dict], *, start: tuple[f
         ax.plot(px, py, "--o", color="tab:blue", ms=3, lw=1.5, label="planned route (first upload)")
     for i, r in enumerate(replans):
         px, py = zip(*(xy(p[0], p[1]) for p in r))
-        ax.plot(px, py, "-o", color="tab:orange", ms=3, lw=1.8, label="re-planned route (uploaded)" if i == 0 else None)
+        ax.plot(px, py, "-o", color="tab:orange", ms=5, lw=4.0, alpha=0.75, zorder=3,
+                label="re-planned route (uploaded)" if i == 0 else None)
     flown = [(r["lat_deg"], r["lon_deg"]) for r in truth if r.get("armed")]
     if flown:
         fx, fy = zip(*(xy(a, b) for a, b in flown))
-        ax.plot(fx, fy, "-", color="black", lw=1.2, label="flown track (fake's truth)")
+        ax.plot(fx, fy, "-", color="black", lw=1.2, zorder=4, label="flown track (fake's truth)")
     tracks: dict[str, list] = {}
     for r in truth:
         if not r.get("armed"):
@@ -210,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg.write_text(CONFIG)
     vehicle = sped_up_profile(out, args.speedup)
     t0 = time.monotonic()
+    _warm_up(out)
     ap_ = MockAutopilot.from_scenario(SCENARIO, listen="tcp:127.0.0.1:0", speedup=args.speedup, truth=truth_path,
                                       ekf_delay_s=0.5).start()
     print(f"fake ArduCopter on tcp:127.0.0.1:{ap_.port} (x{args.speedup:g}), scenario {SCENARIO.name}", flush=True)
