@@ -188,7 +188,7 @@ class AvoidanceParams:
     #: prediction is clear of every track is taken (else the one with the largest margin)
     safe_actions: tuple[str, ...] = ("brake", "climb", "descend")
     climb_m: float = 30.0  #: height change of a "climb" / "descend" action
-    max_plan_age_s: float = 5.0  #: a plan older than this (daemon clock) is dropped, not uploaded
+    max_plan_age_s: float = 20.0  #: a plan older than this (daemon clock) is dropped, not uploaded
 
     def __post_init__(self) -> None:
         _check(self.cid_threshold > 0 and self.warn_time_s >= 0 and self.action_time_s >= 0,

@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 Autopilot = Literal["ardupilot", "px4"]
 
 #: ArduPilot custom modes (HEARTBEAT.custom_mode), per vehicle kind
-COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 ROVER_MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
 #: PX4 custom modes: main_mode << 16 | sub_mode << 24 (px4_custom_mode.h)
 PX4_MODES = {"MANUAL": 1 << 16, "POSCTL": 3 << 16, "LOITER": (4 << 16) | (3 << 24),

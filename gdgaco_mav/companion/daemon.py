@@ -288,6 +288,12 @@ class Daemon:
                 return why
         return ""
 
+    def _emit(self, event: str, **fields) -> None:
+        try:
+            self.sink(event, **fields)
+        except Exception:  # a listener never stops the policy
+            log.exception("event sink failed on %s", event)
+
     def _event(self, now_s: float, what: str, reason: str) -> None:
         self.events.append((now_s, what, reason))
         if what.startswith("action:") or what == "resume":  # the runner records uploads itself
@@ -384,6 +390,7 @@ class Daemon:
             self.counters.plan_time_s.append(now_s - answer.request.t_s)
             for c in answer.candidates:
                 why = self.check(c, now_s, pos, sensed, vs)
+                self._emit("check", ok=not why, reason=why or "passed")
                 if not why:
                     self._resume_after_upload = self.action is not None
                     return out + self._upload(now_s, c, "replan")
@@ -415,6 +422,9 @@ class Daemon:
             log.info("t=%.1f s: HIGH threat from %s (C_Id %.1f, conflict in %.1f s, passes %.0f m of %.0f m): "
                      "re-planning", now_s, ", ".join(ids), a0.cid, a0.time_to_conflict_s, a0.miss_m,
                      a0.safety_radius_m)
+            for a in high:
+                self._emit("threat", track=a.obstacle_id, cid=a.cid, tcpa_s=a.time_to_conflict_s, miss_m=a.miss_m,
+                           level="high", action="replan")
             self._submit(now_s, "replan", pos, sensed, (rest_p, rest_t), ids)
             if self.state in (DaemonState.MONITORING, DaemonState.REPLANNING):
                 self.state = DaemonState.REPLANNING

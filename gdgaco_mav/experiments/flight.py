@@ -33,6 +33,7 @@ import numpy as np
 from gdgaco_mav.companion.daemon import Daemon, DaemonParams, DaemonState, Resume, SafeAction, Upload
 from gdgaco_mav.companion.planning import RoutePlanner
 from gdgaco_mav.companion.worker import InlineWorker
+from gdgaco_mav.energy.feasibility import UploadEnergyCheck
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
 from gdgaco_mav.link.telemetry import VehicleState
 from gdgaco_mav.mission.items import MAV_CMD_NAV_WAYPOINT
@@ -208,7 +209,7 @@ def fly(world: ScenarioWorld, *, planner: str | None = None, seed: int | None = 
         min_agl_m=prof.air.min_agl_m if prof.is_air else 0.0)
     checker = ValidityChecker(terrain, prof, world.static_obstacles)
     daemon = Daemon(rp, to_local=frame.to_local, goal_xy=world.goal_xy, params=params, worker=InlineWorker(),
-                    checker=checker)
+                    checker=checker, energy_check=UploadEnergyCheck(prof))
     vehicle = SimVehicle(terrain, prof, np.array([world.start_xy[0], world.start_xy[1], start_ground]))
     tick = sc.tick_s
     latency = tick if upload_latency_s is None else upload_latency_s
