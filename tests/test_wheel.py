@@ -86,7 +86,7 @@ def test_wheel__ships_config_profiles_scenarios_and_terrain_outside_the_reposito
 def test_wheel__plan_on_the_shipped_crop(installed):
     bin_dir, env, scratch, site = installed
     dem = site / "gdgaco_mav" / "data" / "taunus_srtm3_N50E008_crop.tif"
-    out = _run([str(bin_dir / "gdgaco-mav"), "plan", "--dem", str(dem), "--start", "50.20,8.47", "--goal", "50.15,8.60",
+    out = _run([str(bin_dir / "gdgaco-mav"), "plan", "--dem", str(dem), "--start", "50.20,8.47", "--goal", "50.17,8.54",
                 "--vehicle", "copter", "--out", "m.plan", "--report", "m.json"], cwd=scratch, env=env)
     assert (scratch / "m.plan").is_file() and (scratch / "m.json").is_file(), out.stdout
 

@@ -2,6 +2,6 @@
 
 ``mavlink`` (the one pymavlink import, MAVLINK20=1), ``results`` (MissionResult), ``transfer``
 (mission protocol state machine, no I/O), ``verify`` (read-back comparison), ``telemetry``
-(VehicleState, ADS-B → TrafficReport), ``signing``, ``connection`` (MavlinkLink) and ``client``
+(VehicleState), ``traffic_decode`` (ADSB_VEHICLE / OPEN_DRONE_ID_LOCATION → TrafficObservation), ``signing``, ``connection`` (MavlinkLink) and ``client``
 (blocking MissionClient).
 """

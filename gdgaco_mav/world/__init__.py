@@ -6,8 +6,9 @@
   against the vehicle and against a timed route.
 * :mod:`~gdgaco_mav.world.threat` — per-tick assessment (``assess``, ``assess_all``) and levels
   with hysteresis (``ThreatMonitor``).
-* :mod:`~gdgaco_mav.world.traffic` — ``TrafficReport`` (ADSB_VEHICLE), ``RemoteIdReport``
-  (OPEN_DRONE_ID_LOCATION) and the ``TrafficTable`` that turns them into local tracks.
+* :mod:`~gdgaco_mav.world.traffic` — ``TrafficObservation`` (ADS-B / Remote ID in SI units, each
+  altitude with its datum; decoded in ``link``) and the ``TrafficTable`` that turns them into
+  local tracks (datum conversion, plausibility, own ship).
 
 Knows nothing of MAVLink message classes, planning or simulation.
 """
