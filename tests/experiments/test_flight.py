@@ -85,3 +85,28 @@ def test_mission_route__relative_altitudes_come_back_amsl(copter_world):
                       home_lat_deg=float(lat), home_lon_deg=float(lon), home_alt_amsl_m=300.0)
     wp = mission_route(m, copter_world)[-1]
     assert wp.xyz_m[2] == pytest.approx(340.0) and np.allclose(wp.xyz_m[:2], copter_world.start_xy, atol=0.05)
+
+
+def test_fly__a_late_seen_crossing_walker_is_met_with_hold_then_a_checked_reroute(repo_root):
+    """No re-route can be on the vehicle in time (the walker is seen 50 m out, 28 s from the
+    conflict, under the UGV's 40 s action time): the policy stops (Rover HOLD) at once, uploads
+    the re-route it then finds, resumes; open loop the same walker is hit."""
+    import dataclasses
+
+    from gdgaco_mav.world.obstacles import MovingObstacle
+
+    w = load_scenario(repo_root / "config" / "scenarios" / "taunus_ugv_head_on.toml").materialise()
+    first = fly(w, replanning=False)
+    t = np.array(first.trace.times_s)
+    p = np.array(first.trace.xyz_m)[int(np.searchsorted(t, 400.0))]
+    walker = MovingObstacle(id="walker-crossing", x_m=float(p[0]), y_m=float(p[1]) - 400.0, z_m=0.0, vx_m_s=0.0,
+                            vy_m_s=1.0, radius_m=1.0, height_m=float("inf"))  # at the route at t = 400 s
+    sc = dataclasses.replace(w.scenario, threat=dataclasses.replace(w.scenario.threat, sensing_range_m=50.0))
+    late = dataclasses.replace(w, scenario=sc, moving_obstacles=(walker,), moving_specs=())
+    assert fly(late, replanning=False).metrics.collisions == 1
+    m = fly(late).metrics
+    kinds = [e[1] for e in m.events]
+    assert "action:hold" in kinds and "resume" in kinds and kinds.index("action:hold") < kinds.index("resume")
+    assert m.safe_actions >= 1 and m.collisions == 0 and m.min_separation_m > 0 and m.reached_goal
+    hold = next(e for e in m.events if e[1] == "action:hold")
+    assert "no checked re-route on the vehicle" in hold[2]
