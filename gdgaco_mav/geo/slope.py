@@ -106,23 +106,23 @@ class GroundLeg:
         v = getattr(vehicle, "vehicle", vehicle)
         lo, hi = _band(v)
         voids_block = (v.void_policy == "unknown") if use_void is None else use_void
-        return (self.grade_max_deg <= hi + 1e-7 and lo - 1e-7 <= self.grade_end_deg <= hi + 1e-7
-                and self.cross_max_deg <= float(v.max_cross_slope_deg) + 1e-7 and not (voids_block and self.void))
+        tol = 1e-3  # degrees: the planner's kernel decided its edges with the same samples (see ground_leg)
+        return (self.grade_max_deg <= hi + tol and lo - tol <= self.grade_end_deg <= hi + tol
+                and self.cross_max_deg <= float(v.max_cross_slope_deg) + tol and not (voids_block and self.void))
 
 
 def ground_leg(surface, p_xy, q_xy, *, step_m: float | None = None) -> GroundLeg:
     """Sample the straight leg p→q on ``surface`` (a :class:`~gdgaco_mav.geo.source.SourceSurface`)
-    every ``step_m`` (default a quarter source pixel): grade between samples, eq. 4 end to end,
+    (:meth:`~gdgaco_mav.geo.source.SourceSurface.n_samples`, as the planner does): grade between samples, eq. 4 end to end,
     cross slope from the bilinear surface's gradient, voids. The planner's ground kernel
     (``plan._build_kernels.ground_terrain_ok``) computes the same for each graph edge."""
     from gdgaco_mav.geo.source import bilinear, bilinear_grad, touches
 
-    step = surface.step_m if step_m is None else float(step_m)
     horizontal = float(math.hypot(q_xy[0] - p_xy[0], q_xy[1] - p_xy[1]))
     if horizontal <= 0:
         return GroundLeg(grade_max_deg=0.0, grade_end_deg=0.0, cross_max_deg=0.0,
                          void=bool(surface.void_at(p_xy[0], p_xy[1])))
-    n = max(2, int(math.ceil(horizontal / step - 1e-9)) + 1)
+    n = surface.n_samples(p_xy, q_xy, step_m=step_m)
     s = np.linspace(0.0, 1.0, n)
     x = p_xy[0] + (q_xy[0] - p_xy[0]) * s
     y = p_xy[1] + (q_xy[1] - p_xy[1]) * s

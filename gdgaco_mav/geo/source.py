@@ -72,6 +72,18 @@ class Profile:
     guard_m: np.ndarray  #: the guard raster (voids raised, laterally dilated) at the samples
     void: np.ndarray  #: bool, the sample's bilinear support holds a filled void
     horizontal_m: float
+    #: the nearest-pixel surface exactly (:func:`nearest_chords`) of the source and of the guard raster
+    chords: tuple[np.ndarray, np.ndarray, np.ndarray] = ()
+    guard_chords: tuple[np.ndarray, np.ndarray, np.ndarray] = ()
+
+    def clearance_m(self, z0_m: float, z1_m: float, *, guard: bool = False) -> float:
+        """Least height of the straight line from altitude ``z0_m`` to ``z1_m`` above the source
+        (``guard``: above the guard raster): bilinear at the samples, nearest pixel exactly."""
+        s = np.linspace(0.0, 1.0, self.x_m.size)
+        alt = z0_m + (z1_m - z0_m) * s
+        ta, tb, h = self.guard_chords if guard else self.chords
+        low = np.minimum(z0_m + (z1_m - z0_m) * ta, z0_m + (z1_m - z0_m) * tb)
+        return float(min(np.min(alt - (self.guard_m if guard else self.height_m)), np.min(low - h)))
 
 
 @dataclass(eq=False)
@@ -100,6 +112,17 @@ class SourceSurface:
     def step_m(self) -> float:
         """Sampling step along a segment: a quarter of the finer pixel spacing, in metres."""
         return SAMPLE_STEP_PX * min(self.raster.pixel_size_m)
+
+    def n_samples(self, p_xy, q_xy, *, step_m: float | None = None) -> int:
+        """Samples (ends included) of the segment p→q: one every :data:`SAMPLE_STEP_PX` source
+        pixels along its longer pixel axis, as the planner's kernels do (``step_m``: every
+        ``step_m`` metres instead)."""
+        if step_m is not None:
+            horizontal = float(math.hypot(q_xy[0] - p_xy[0], q_xy[1] - p_xy[1]))
+            return max(2, int(math.ceil(horizontal / float(step_m))) + 1)
+        u, v = self.uv(np.array([p_xy[0], q_xy[0]], dtype=float), np.array([p_xy[1], q_xy[1]], dtype=float))
+        span = max(abs(float(u[1] - u[0])), abs(float(v[1] - v[0])))
+        return max(2, int(math.ceil(span / SAMPLE_STEP_PX - 1e-9)) + 1)
 
     def uv(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """Fractional pixel coordinates (u = column, v = row; pixel centres at integers)."""
@@ -192,20 +215,18 @@ class SourceSurface:
 
     def profile(self, p_xy, q_xy, *, lateral_margin_m: float = 0.0, void_extra_m: float = 0.0,
                 step_m: float | None = None) -> Profile:
-        """Samples from ``p_xy`` to ``q_xy`` (both included) at most ``step_m`` apart (default
-        :attr:`step_m`, a quarter pixel)."""
-        step = self.step_m if step_m is None else float(step_m)
+        """Samples from ``p_xy`` to ``q_xy`` (both included), :meth:`n_samples` of them."""
         horizontal = float(math.hypot(q_xy[0] - p_xy[0], q_xy[1] - p_xy[1]))
-        n = max(2, int(math.ceil(horizontal / step)) + 1)
-        s = np.linspace(0.0, 1.0, n)
+        s = np.linspace(0.0, 1.0, self.n_samples(p_xy, q_xy, step_m=step_m))
         x = p_xy[0] + (q_xy[0] - p_xy[0]) * s
         y = p_xy[1] + (q_xy[1] - p_xy[1]) * s
         u, v = self.uv(x, y)
         h = self.raster.heights_m
+        g = self.guard_raster(lateral_margin_m=lateral_margin_m, void_extra_m=void_extra_m)
+        ends = (float(u[0]), float(v[0]), float(u[-1]), float(v[-1]))
         return Profile(x_m=x, y_m=y, height_m=bilinear(h, u, v), surface_m=upper(h, u, v),
-                       guard_m=upper(self.guard_raster(lateral_margin_m=lateral_margin_m,
-                                                       void_extra_m=void_extra_m), u, v),
-                       void=touches(self.raster.void_mask, u, v), horizontal_m=horizontal)
+                       guard_m=bilinear(g, u, v), void=touches(self.raster.void_mask, u, v),
+                       horizontal_m=horizontal, chords=nearest_chords(h, *ends), guard_chords=nearest_chords(g, *ends))
 
     def jacobian(self, x_m, y_m, *, h_m: float = 1.0) -> np.ndarray:
         """(..., 4) du/dx, du/dy, dv/dx, dv/dy (pixels per metre) at local point(s)."""
@@ -296,6 +317,27 @@ def bilinear_grad(z: np.ndarray, u, v) -> tuple[np.ndarray, np.ndarray]:
     dhdu = (z[r0, c1] - z[r0, c0]) * (1 - tr) + (z[r1, c1] - z[r1, c0]) * tr
     dhdv = (z[r1, c0] - z[r0, c0]) * (1 - tc) + (z[r1, c1] - z[r0, c1]) * tc
     return np.where(c1 == c0, 0.0, dhdu), np.where(r1 == r0, 0.0, dhdv)
+
+
+def nearest_chords(z: np.ndarray, u0: float, v0: float, u1: float, v1: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nearest-pixel surface along the straight line (u0, v0)→(u1, v1), exactly: the line is
+    cut where it crosses a border between pixels (u or v = k + 1/2); returns the chords' start and
+    end fractions ``t_a``, ``t_b`` (0..1) and the height of the pixel each chord lies in. A chord
+    within :data:`NEAREST_TIE_PX` of a border takes the higher pixel (:func:`nearest`)."""
+    ts = [0.0, 1.0]
+    for a, b in ((u0, u1), (v0, v1)):
+        if b != a:
+            lo, hi = min(a, b), max(a, b)
+            ks = np.arange(math.ceil(lo - 0.5), math.floor(hi - 0.5) + 1) + 0.5
+            ts.extend(((ks - a) / (b - a)).tolist())
+    t = np.unique(np.clip(np.asarray(ts), 0.0, 1.0))
+    if t.size < 2:
+        t = np.array([0.0, 1.0])
+    ta, tb = t[:-1], t[1:]
+    tm = 0.5 * (ta + tb)
+    h = nearest(z, u0 + (u1 - u0) * tm, v0 + (v1 - v0) * tm)
+    return ta, tb, h
 
 
 def touches(mask: np.ndarray, u, v) -> np.ndarray:

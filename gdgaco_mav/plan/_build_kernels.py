@@ -44,19 +44,6 @@ def _bilinear(z, u, v):
 
 
 @njit(cache=True)
-def _upper(z, u, v, tie):
-    """max(bilinear, nearest pixel), as ``gdgaco_mav.geo.source.upper`` (``tie``: NEAREST_TIE_PX)."""
-    rows, cols = z.shape
-    b = _bilinear(z, u, v)
-    ca = min(max(int(math.floor(u + 0.5 - tie)), 0), cols - 1)
-    cb = min(max(int(math.floor(u + 0.5 + tie)), 0), cols - 1)
-    ra = min(max(int(math.floor(v + 0.5 - tie)), 0), rows - 1)
-    rb = min(max(int(math.floor(v + 0.5 + tie)), 0), rows - 1)
-    nn = max(max(z[ra, ca], z[ra, cb]), max(z[rb, ca], z[rb, cb]))
-    return b if b > nn else nn
-
-
-@njit(cache=True)
 def _touches(mask, u, v):
     rows, cols = mask.shape
     uc = min(max(u, 0.0), cols - 1.0)
@@ -90,6 +77,53 @@ def _bilinear_grad(z, u, v):
 
 
 @njit(cache=True)
+def _nearest_tie(z, u, v, tie):
+    rows, cols = z.shape
+    ca = min(max(int(math.floor(u + 0.5 - tie)), 0), cols - 1)
+    cb = min(max(int(math.floor(u + 0.5 + tie)), 0), cols - 1)
+    ra = min(max(int(math.floor(v + 0.5 - tie)), 0), rows - 1)
+    rb = min(max(int(math.floor(v + 0.5 + tie)), 0), rows - 1)
+    return max(max(z[ra, ca], z[ra, cb]), max(z[rb, ca], z[rb, cb]))
+
+
+@njit(cache=True)
+def _chords(z, u0, v0, du, dv, tie, tt, ta, tb, hh):
+    """The nearest-pixel surface along (u0, v0) + s (du, dv), exactly, as
+    ``gdgaco_mav.geo.source.nearest_chords``: chords [ta, tb] and their pixel heights; returns
+    the number of chords (``tt`` is scratch)."""
+    n = 0
+    tt[n] = 0.0
+    n += 1
+    tt[n] = 1.0
+    n += 1
+    for axis in range(2):
+        a = u0 if axis == 0 else v0
+        d = du if axis == 0 else dv
+        if d == 0.0:
+            continue
+        b = a + d
+        lo = min(a, b)
+        hi = max(a, b)
+        k = math.ceil(lo - 0.5)
+        while k + 0.5 <= hi and n < tt.shape[0]:
+            t = (k + 0.5 - a) / d
+            tt[n] = min(max(t, 0.0), 1.0)
+            n += 1
+            k += 1
+    tt[:n].sort()
+    m = 0
+    for i in range(n - 1):
+        if tt[i + 1] - tt[i] <= 0.0:
+            continue
+        tm = 0.5 * (tt[i] + tt[i + 1])
+        ta[m] = tt[i]
+        tb[m] = tt[i + 1]
+        hh[m] = _nearest_tie(z, u0 + du * tm, v0 + dv * tm, tie)
+        m += 1
+    return m
+
+
+@njit(cache=True)
 def _n_samples(du, dv, step_px):
     span = max(abs(du), abs(dv))
     return max(2, int(math.ceil(span / step_px - 1e-9)) + 1)
@@ -97,10 +131,15 @@ def _n_samples(du, dv, step_px):
 
 @njit(cache=True)
 def air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs, step_px, tie_px, min_agl_m, ok):
-    """``ok[i, d]``: the straight edge i→j keeps ``min_agl_m`` above the guard surface at every
-    sample (``uu``/``vv``: (ny*nx,) pixel coordinates of the cell centres)."""
+    """``ok[i, d]``: the straight edge i→j keeps ``min_agl_m`` above the guard surface: its
+    bilinear reading at every sample, its nearest-pixel reading exactly on every chord
+    (``uu``/``vv``: (ny*nx,) pixel coordinates of the cell centres)."""
     n_dirs = dirs.shape[0]
     buf = np.empty(64, dtype=np.float64)
+    tt = np.empty(256, dtype=np.float64)
+    ta = np.empty(256, dtype=np.float64)
+    tb = np.empty(256, dtype=np.float64)
+    hh = np.empty(256, dtype=np.float64)
     for cell in range(ny * nx):
         r = cell // nx
         c = cell - r * nx
@@ -124,7 +163,8 @@ def air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs, step_px, tie_p
                 buf = np.empty(2 * ns, dtype=np.float64)
             for k in range(ns):
                 s = k / (ns - 1.0)
-                buf[k] = _upper(guard, u0 + du * s, v0 + dv * s, tie_px)
+                buf[k] = _bilinear(guard, u0 + du * s, v0 + dv * s)
+            nc = _chords(guard, u0, v0, du, dv, tie_px, tt, ta, tb, hh)
             for layer in range(n_layers):
                 i = cell * n_layers + layer
                 l2 = layer + dl
@@ -139,6 +179,13 @@ def air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs, step_px, tie_p
                     if zi + (zj - zi) * s - buf[k] < min_agl_m - 1e-6:
                         good = False
                         break
+                if good:
+                    for k in range(nc):
+                        za = zi + (zj - zi) * ta[k]
+                        zb = zi + (zj - zi) * tb[k]
+                        if min(za, zb) - hh[k] < min_agl_m - 1e-6:
+                            good = False
+                            break
                 ok[i, d] = good
 
 

@@ -36,7 +36,7 @@ import numpy as np
 from gdgaco_mav.config import VehicleProfile
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j, multirotor_edge_time_s
 from gdgaco_mav.geo.slope import ground_leg
-from gdgaco_mav.geo.source import bilinear, surface_of, touches, upper
+from gdgaco_mav.geo.source import bilinear, nearest_chords, surface_of, touches, upper
 from gdgaco_mav.geo.terrain import Terrain
 from gdgaco_mav.world.obstacles import MovingObstacle, static_signed_distance
 
@@ -69,6 +69,15 @@ class RouteCheck:
     min_clearance_m: float  #: least obstacle clearance along the route (inf: no obstacle)
     min_agl_m: float
     problems: tuple[str, ...] = field(default=())
+
+
+def _line_clearance(z: np.ndarray, floor_bilinear: np.ndarray, raster: np.ndarray, u: np.ndarray, v: np.ndarray) -> float:
+    """Least height of the sampled straight line ``z`` above ``raster``: its bilinear reading at
+    the samples, its nearest-pixel reading exactly along every chord."""
+    ta, tb, h = nearest_chords(raster, float(u[0]), float(v[0]), float(u[-1]), float(v[-1]))
+    z0, z1 = float(z[0]), float(z[-1])
+    low = np.minimum(z0 + (z1 - z0) * ta, z0 + (z1 - z0) * tb)
+    return float(min(np.min(z - floor_bilinear), np.min(low - h)))
 
 
 class ValidityChecker:
@@ -126,7 +135,7 @@ class ValidityChecker:
         """Sample p→q (x, y, z AMSL; a UGV's z is taken from the terrain), entered at
         ``start_time_s + t0_s``."""
         horizontal = float(math.hypot(q[0] - p[0], q[1] - p[1]))
-        n = max(2, int(math.ceil(horizontal / self.step_m)) + 1)
+        n = self.surface.n_samples(p, q)  # every quarter source pixel, as the planner's kernels
         s = np.linspace(0.0, 1.0, n)
         x = p[0] + (q[0] - p[0]) * s
         y = p[1] + (q[1] - p[1]) * s
@@ -148,18 +157,18 @@ class ValidityChecker:
                                 self._closest_approach(ob, x, y, z, s, t))
         void = touches(src.void_mask, u, v)
         void_m = float(ds * np.count_nonzero(void[:-1] | void[1:])) if n > 1 else 0.0
-        if self.air:
-            agl = z - upper(src.heights_m, u, v)  # above the source: max(bilinear, nearest pixel)
-            guard_agl = float(np.min(z - upper(self.guard, u, v)))
+        if self.air:  # above the source (and the guard raster): bilinear at the samples, nearest pixel exactly
+            agl_min = _line_clearance(z, ground, src.heights_m, u, v)
+            guard_agl = _line_clearance(z, bilinear(self.guard, u, v), self.guard, u, v)
             slope = float(np.degrees(np.arctan(np.max(np.abs(dh)) / ds))) if ds > 0 and n > 1 else 0.0
             cells_ok, cross = True, 0.0
         else:
-            agl = z - ground
+            agl_min = 0.0
             guard_agl = math.nan
-            leg = ground_leg(self.surface, p, q, step_m=self.step_m)
+            leg = ground_leg(self.surface, p, q)
             slope, cross, cells_ok = leg.grade_max_deg, leg.cross_max_deg, leg.within(self.profile)
         return Segment(x=x, y=y, z=z, ground=ground, horizontal_m=horizontal, duration_s=duration,
-                       clearance_m=clearance, agl_min_m=float(np.min(agl)), agl_max_m=float(np.max(agl)),
+                       clearance_m=clearance, agl_min_m=agl_min, agl_max_m=float(np.max(z - ground)),
                        slope_max_deg=slope, cells_ok=cells_ok, guard_agl_min_m=guard_agl, void_m=void_m,
                        cross_max_deg=cross)
 

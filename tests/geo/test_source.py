@@ -116,3 +116,19 @@ def test_surface_of__an_array_terrain_is_its_own_source():
     x, y = t.cell_center_xy(np.array([0, 1, 2]), np.array([0, 2, 3]))
     np.testing.assert_allclose(s.height_at(x, y), z[[0, 1, 2], [0, 2, 3]])
     assert math.isclose(float(s.height_at(45.0, 75.0)), float(t.height_at(45.0, 75.0)))
+
+
+def test_nearest_chords__find_every_pixel_a_line_crosses_like_dense_sampling():
+    from gdgaco_mav.geo.source import nearest_chords
+
+    rng = np.random.default_rng(3)
+    z = rng.uniform(0, 1000, (12, 12))
+    for _ in range(200):
+        u0, v0, u1, v1 = rng.uniform(0, 11, 4)
+        ta, tb, h = nearest_chords(z, u0, v0, u1, v1)
+        assert ta[0] == 0.0 and tb[-1] == 1.0 and np.all(tb > ta)
+        s = np.linspace(0, 1, 20001)
+        uu, vv = u0 + (u1 - u0) * s, v0 + (v1 - v0) * s
+        dense = z[np.floor(vv + 0.5).astype(int), np.floor(uu + 0.5).astype(int)]  # no tie rule
+        k = np.clip(np.searchsorted(tb, s), 0, len(tb) - 1)  # the chord holding each sample
+        assert np.all(h[k] >= dense)  # never below the pixel the line is in (ties take the higher)

@@ -172,10 +172,10 @@ def test_air_edges__keep_min_agl_above_the_source_not_the_resampled_grid(tmp_pat
             j = p.nbr[i, d]
             if j < 0:
                 continue
-            prof = surf.profile(xyz[i, :2], xyz[j, :2])
+            prof = surf.profile(xyz[i, :2], xyz[j, :2], step_m=2.0)
             s = np.linspace(0.0, 1.0, prof.x_m.size)
             alt = xyz[i, 2] + (xyz[j, 2] - xyz[i, 2]) * s
-            assert np.min(alt - prof.surface_m) >= copter.air.min_agl_m - 1e-3
+            assert np.min(alt - prof.surface_m) >= copter.air.min_agl_m - 1e-3  # densely sampled
 
 
 def test_with_start__shares_the_graph_and_the_cost_to_go(hills_terrain, xy_of, ugv):
@@ -213,9 +213,7 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
                         prof = surf.profile(xy_of(t, r, c), xy_of(t, r2, c2),
                                             lateral_margin_m=profile.air.lateral_margin_m,
                                             void_extra_m=profile.air.void_extra_clearance_m)
-                        s = np.linspace(0.0, 1.0, prof.x_m.size)
-                        alt = p.node_z_m[i] + (p.node_z_m[j] - p.node_z_m[i]) * s
-                        ok = bool(np.min(alt - prof.guard_m) >= profile.air.min_agl_m - 1e-6)
+                        ok = prof.clearance_m(p.node_z_m[i], p.node_z_m[j], guard=True) >= profile.air.min_agl_m - 1e-6
                     elif ok:
                         ok = ground_leg(surf, xy_of(t, r, c), xy_of(t, r2, c2)).within(profile)
                     assert p.nbr[i, d] == (j if ok else -1), (r, c, layer, d)
@@ -256,3 +254,77 @@ def test_octree_occupancy__blocks_the_air_nodes_inside_it(hills_terrain, xy_of, 
     r = plan(p, planner="astar")
     assert r.ok and not ((r.xyz_m[:, 0] > 100) & (r.xyz_m[:, 0] < 200) & (r.xyz_m[:, 1] > 100)
                          & (r.xyz_m[:, 1] < 200)).any()
+
+
+def _raw_hgt_heights(path, lat, lon):
+    """Bilinear and nearest heights of a raw SRTM3 .hgt (numpy only, no product code)."""
+    z = np.fromfile(path, dtype=">i2").reshape(1201, 1201).astype(float)
+    lat0, lon0 = int(path.name[1:3]) * (1 if path.name[0] == "N" else -1), int(path.name[4:7]) * (1 if path.name[3] == "E" else -1)
+    fr, fc = (lat0 + 1 - lat) * 1200.0, (lon - lon0) * 1200.0
+    r0, c0 = np.floor(fr).astype(int), np.floor(fc).astype(int)
+    tr, tc = fr - r0, fc - c0
+    bil = ((z[r0, c0] * (1 - tc) + z[r0, c0 + 1] * tc) * (1 - tr) + (z[r0 + 1, c0] * (1 - tc) + z[r0 + 1, c0 + 1] * tc) * tr)
+    near = z[np.floor(fr + 0.5).astype(int), np.floor(fc + 0.5).astype(int)]
+    return bil, near
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+@pytest.mark.parametrize("tile,start,goal", [("N44W072", (44.22, -71.40), (44.30, -71.25)),
+                                             ("N27E086", (27.86, 86.70), (27.93, 86.80))])
+def test_copter_on_held_out_mountains__every_segment_keeps_min_agl_on_the_raw_source(shared_data, copter, tile,
+                                                                                      start, goal):
+    import pyproj
+
+    from gdgaco_mav.geo import load_terrain
+    from gdgaco_mav.plan.waypoints import path_to_waypoints
+
+    path = shared_data / "srtm3" / f"{tile}.hgt"
+    t = load_terrain([path], start_goal=(start, goal))
+    s = tuple(float(v) for v in t.frame.to_local(*start)[:2])
+    g = tuple(float(v) for v in t.frame.to_local(*goal)[:2])
+    r = plan(build_problem(t, copter, s, g), planner="astar")
+    assert r.ok
+    route = path_to_waypoints(r.xyz_m, terrain=t, profile=copter, start_xy=s, goal_xy=g)
+    assert route.safe
+    inv = pyproj.Transformer.from_crs(f"+proj=aeqd +lat_0={t.frame.origin_lat_deg!r} +lon_0={t.frame.origin_lon_deg!r} "
+                                      "+datum=WGS84 +units=m", "EPSG:4326", always_xy=True)
+    worst = np.inf
+    for p_, q_ in zip(route.xyz_m[:-1], route.xyz_m[1:]):
+        f = np.linspace(0, 1, max(2, int(np.hypot(*(q_[:2] - p_[:2])) / 3.0) + 1))
+        x, y, alt = (p_[k] + (q_[k] - p_[k]) * f for k in range(3))
+        lon, lat = inv.transform(x, y)
+        bil, near = _raw_hgt_heights(path, np.asarray(lat), np.asarray(lon))
+        worst = min(worst, float(np.min(alt - np.maximum(bil, near))))
+    assert worst >= copter.air.min_agl_m - 0.05
+    assert route.min_agl_m <= worst + 0.05  # the report never claims more than the source gives
+
+
+@pytest.mark.shared_data
+def test_ugv_on_a_steep_start_cell__plans_along_an_edge_within_the_band(shared_data, ugv):
+    from gdgaco_mav.geo import load_terrain
+    from gdgaco_mav.geo.slope import slope_deg
+    from gdgaco_mav.plan.waypoints import path_to_waypoints
+
+    start, goal = (44.2775, -71.29073), (44.25916, -71.34407)
+    t = load_terrain([shared_data / "srtm3" / "N44W072.hgt"], start_goal=(start, goal))
+    r0, c0 = t.latlon_to_cell(*start)
+    assert slope_deg(t)[r0, c0] > 25.0  # the old steepest-of-eight mask refused this start
+    s = tuple(float(v) for v in t.cell_center_xy(r0, c0))  # cell centres: every segment is the planner's
+    g = tuple(float(v) for v in t.cell_center_xy(*t.latlon_to_cell(*goal)))
+    r = plan(build_problem(t, ugv, s, g), planner="astar")
+    assert r.ok
+    route = path_to_waypoints(r.xyz_m, terrain=t, profile=ugv, start_xy=s, goal_xy=g)
+    assert route.max_slope_deg <= ugv.vehicle.max_slope_deg + 1e-6
+
+
+def test_unusable_start__error_gives_the_measured_slope_and_the_nearest_usable_cell(terrain_of, xy_of, ugv):
+    from gdgaco_mav.plan.problem import describe_unusable
+
+    z = np.zeros((6, 6))
+    z[3, 3] = 30.0
+    t = terrain_of(z)
+    p = build_problem(t, ugv, xy_of(t, 3, 3), xy_of(t, 0, 0))
+    assert plan(p).reason == "start_not_traversable"
+    why = describe_unusable(p, "start")
+    assert "grade of 45.0 deg (band 0-15)" in why and "nearest usable cell (2, 3)" in why and "30 m away" in why
