@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo demo-offline test test-fast bench missions experiments clean
+.PHONY: setup demo demo-offline test test-fast fuzz bench missions experiments clean
 
 setup: $(STAMP)
 
@@ -36,6 +36,14 @@ test: $(STAMP)
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
+
+# The long run of the file-format fuzzers (`make test` runs them short): FUZZ_SECONDS per format,
+# coverage-guided with atheris (the [fuzz] extra; hypothesis with many examples without it).
+# Crashing inputs go to out/fuzz/<format>/; the last lines give cases, crashes and cases/s.
+FUZZ_SECONDS ?= 60
+fuzz: $(STAMP)
+	-$(BIN)/pip install --quiet -c constraints.txt -e '.[fuzz]'
+	$(BIN)/python -m tests.fuzz.run_fuzz --seconds $(FUZZ_SECONDS)
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do m=$$(basename $$f .py); echo "== $$m"; $(BIN)/python -m benchmarks.$$m || exit 1; done

@@ -268,6 +268,13 @@ def _xy_from_deg(lat: float, lon: float, frame: int, where: str) -> tuple[int, i
     return int(round(lat)), int(round(lon))
 
 
+def _wire_int(value: int, hi: int, where: str) -> int:
+    """An integer field as MISSION_ITEM_INT carries it (frame uint8, command uint16)."""
+    if not 0 <= value <= hi:
+        raise MissionFileError(f"{where}: expected 0..{hi}, got {str(value)[:20]}")
+    return value
+
+
 def _speed(mission: dict, key: str, where: str) -> float:
     """``cruiseSpeed``/``hoverSpeed``: a finite number >= 0 (missing or null: 0, unknown)."""
     value = mission.get(key)
@@ -329,8 +336,8 @@ def _read_plan(path: Path, text: str) -> Mission:
             raise MissionFileError(f"{iw}: expected an object")
         if raw.get("type") != "SimpleItem":
             raise MissionFileError(f"{iw}: field 'type': only \"SimpleItem\" is supported, got {json.dumps(raw.get('type'))}")
-        command = _field(raw, "command", (int,), iw)
-        frame = _field(raw, "frame", (int,), iw)
+        command = _wire_int(_field(raw, "command", (int,), iw), 0xFFFF, f"{iw}: field 'command'")
+        frame = _wire_int(_field(raw, "frame", (int,), iw), 0xFF, f"{iw}: field 'frame'")
         params = _field(raw, "params", (list,), iw)
         if len(params) != 7:
             raise MissionFileError(f"{iw}: field 'params': expected 7 values, got {len(params)}")
@@ -401,8 +408,8 @@ def _read_wpl(path: Path, text: str, *, autopilot: str, vehicle_type: int | None
         if index != len(rows):
             raise MissionFileError(f"{where}: INDEX: expected {len(rows)}, got {index}")
         current = _wpl_int(cols[1], where, "CURRENT")
-        frame = _wpl_int(cols[2], where, "FRAME")
-        command = _wpl_int(cols[3], where, "COMMAND")
+        frame = _wire_int(_wpl_int(cols[2], where, "FRAME"), 0xFF, f"{where}: FRAME")
+        command = _wire_int(_wpl_int(cols[3], where, "COMMAND"), 0xFFFF, f"{where}: COMMAND")
         p = [_f32(_wpl_float(cols[4 + k], where, f"P{k + 1}", nan_ok=True)) for k in range(4)]
         lat = _wpl_float(cols[8], where, "LAT")
         lon = _wpl_float(cols[9], where, "LON")
