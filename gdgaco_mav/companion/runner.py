@@ -128,7 +128,11 @@ class Runner:
         ok, detail, verified, ack_s = True, "", False, None
         t0 = self.wall()
         try:
-            outcome = self.client.upload(a.mission, verify=False)
+            replace = getattr(self.client, "replace", None)  # in flight: only the changed items (link/client.py)
+            if replace is not None and a.reason != "initial":
+                outcome = replace(a.mission, current_seq=self.link.telemetry.state.mission_seq)
+            else:
+                outcome = self.client.upload(a.mission, verify=False)
             ack_s = self.wall() - t0
             if not self.dry_run:
                 if not getattr(outcome, "ack_lost", False):  # (a lost ACK was verified by upload itself)
@@ -179,9 +183,8 @@ class Runner:
 
     def arm_and_start(self, *, is_air: bool, is_ardupilot: bool = True) -> None:
         """Arm and start the uploaded mission in AUTO as an operator would
-        (:meth:`VehicleControl.start_mission`: the sequence real ArduPilot needs); LinkError when refused."""
-        if not is_ardupilot:
-            raise LinkError("--arm-and-start: only ArduPilot's start sequence is known")
+        (:meth:`VehicleControl.start_mission`: the sequence real ArduPilot needs, PX4's as the fake
+        autopilot models it); LinkError when refused."""
         assert self.daemon is not None and self.daemon.active is not None
         active = self.daemon.active
         self.vehicle.start_mission(self.client, active.mission, is_air=is_air,

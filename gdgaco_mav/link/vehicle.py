@@ -56,6 +56,15 @@ MAV_RESULT_IN_PROGRESS = 5
 RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
                 5: "IN_PROGRESS", 6: "CANCELLED"}
 
+def _px4(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+_PX4_MODES = {"MANUAL": _px4(1), "ALTCTL": _px4(2), "POSCTL": _px4(3), "OFFBOARD": _px4(6),
+              "STABILIZED": _px4(7), "READY": _px4(4, 1), "TAKEOFF": _px4(4, 2), "LOITER": _px4(4, 3),
+              "HOLD": _px4(4, 3), "BRAKE": _px4(4, 3), "AUTO": _px4(4, 4), "MISSION": _px4(4, 4),
+              "RTL": _px4(4, 5), "LAND": _px4(4, 6)}
+
 #: custom_mode numbers: autopilot → vehicle kind → mode name → number (ArduPilot's Copter
 #: ``mode.h`` / Rover ``mode.h`` enums; pymavlink's ``mode_mapping_acm`` / ``mode_mapping_rover``)
 MODES: dict[str, dict[str, dict[str, int]]] = {
@@ -63,9 +72,10 @@ MODES: dict[str, dict[str, dict[str, int]]] = {
         "copter": {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17},
         "rover": {"MANUAL": 0, "HOLD": 4, "AUTO": 10, "RTL": 11, "GUIDED": 15},
     },
-    # "px4": {...}  PX4's main/sub modes (custom_mode = main << 16 | sub << 24) are added by the
-    # PX4 work (#12); mode_command() is where they are packed.
-    "px4": {},
+    # PX4: custom_mode = main_mode << 16 | sub_mode << 24 (px4_custom_mode.h); one table for
+    # multicopters and rovers. AUTO = AUTO.MISSION (QGC "Mission"), LOITER = AUTO.LOITER ("Hold"),
+    # which is also what BRAKE becomes on PX4 (it has no BRAKE mode).
+    "px4": {"copter": _PX4_MODES, "rover": _PX4_MODES},
 }
 
 #: MAV_TYPE values driven as a ground vehicle (Rover's tables)
@@ -96,6 +106,9 @@ def mode_command(autopilot: str, kind: str, name: str) -> tuple[int, tuple[float
         number = table[name.upper()]
     except KeyError:
         raise LinkError(f"{autopilot} {kind} has no mode {name!r} (known: {', '.join(sorted(table))})") from None
+    if autopilot == "px4":  # param2 main mode, param3 sub mode (PX4 commander's DO_SET_MODE)
+        return MAV_CMD_DO_SET_MODE, (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float((number >> 16) & 0xFF),
+                                     float((number >> 24) & 0xFF))
     return MAV_CMD_DO_SET_MODE, (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(number))
 
 
@@ -234,11 +247,23 @@ class VehicleControl:
         tm = timings or StartTimings()
         items = tuple(mission.items) if isinstance(mission, Mission) else tuple(mission)
         autopilot = self.autopilot
-        if autopilot != "ardupilot":
+        if autopilot not in ("ardupilot", "px4"):
             raise LinkError(f"starting a mission on {autopilot} is not known yet")
         kind = self.kind(is_air=is_air)
         since = len(self.texts)
-        if kind == "copter":
+        if autopilot == "px4":
+            # PX4 keeps no home item (seq 0 is a copter mission's take-off): that item current, arm
+            # (retried while the pre-flight checks refuse), AUTO.MISSION, MISSION_START; a refused
+            # MISSION_START is only logged (entering AUTO.MISSION armed already runs the mission)
+            start = takeoff_seq(items) if kind == "copter" else None
+            start = start if start is not None else (first_seq if first_seq is not None else 0)
+            client.set_current(start)
+            self.arm(timeout_s=tm.arm_timeout_s, retry_s=tm.arm_retry_s)
+            self.set_mode("AUTO", is_air=is_air)
+            r = self.command(MAV_CMD_MISSION_START, float(start), 0.0)
+            if r != MAV_RESULT_ACCEPTED:
+                log.info("MISSION_START answered %s (PX4 runs the mission in AUTO.MISSION)", RESULT_NAMES.get(r, r))
+        elif kind == "copter":
             start = takeoff_seq(items)
             if start is None:
                 raise LinkError("ArduCopter on the ground needs a NAV_TAKEOFF item to start AUTO (Missing Takeoff Cmd)")
