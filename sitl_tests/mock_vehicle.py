@@ -109,6 +109,10 @@ class Vehicle:
     last_target: tuple[float, float, float] | None = None
     _active: MissionItem | None = None
     _hold_until_s: float | None = None  #: end of a waypoint's hold time (param1), simulated s
+    #: ArduCopter armed on the ground in AUTO waits for MISSION_START (or throttle) and disarms
+    #: after DISARM_DELAY (10 s simulated; real SITL: "Disarming motors" ~1.2 s wall at --speedup 8)
+    auto_waiting_since_s: float | None = None
+    disarm_delay_s: float = 10.0
     _guided_target: tuple[float, float, float] | None = None
     _events: list[object] = field(default_factory=list)
 
@@ -190,8 +194,11 @@ class Vehicle:
             return 4  # MAV_RESULT_FAILED, as ArduCopter/Rover ModeAuto::init refuses
         self.mode = name
         self._guided_target = None
+        self.auto_waiting_since_s = None
         if name == "AUTO":
             self._start_auto()
+            if self.autopilot == "ardupilot" and self.profile.is_air and self.armed and self.landed:
+                self.auto_waiting_since_s = self.sim_time_s  # until MISSION_START
         elif name == "GUIDED":
             self._guided_target = (self.x_m, self.y_m, self.z_m)
         self._refresh_mission_state()
@@ -212,8 +219,10 @@ class Vehicle:
             return 4
         if first is not None and first >= 0:
             self.current_seq = first
-        self.set_mode("AUTO")
+        if self.set_mode("AUTO") != 0:
+            return 4
         self._start_auto()
+        self.auto_waiting_since_s = None  # auto_armed: the mission runs
         return 0
 
     def _auto_allowed(self) -> bool:
@@ -223,7 +232,9 @@ class Vehicle:
             self._text(5, "No Mission. Can't set AUTO." if not self.profile.is_air else "Auto: No mission")
             return False
         if self.profile.is_air and self.armed and self.landed:
-            first_nav = next((it for it in self.mission.items[1:] if it.command in NAV_COMMANDS or it.command == 20),
+            # AP_Mission::starts_with_takeoff_cmd: the first nav item from the current one (MIS_RESTART 0)
+            start = max(self.current_seq, 1 if self.mission.has_home_item else 0)
+            first_nav = next((it for it in self.mission.items[start:] if it.command in NAV_COMMANDS or it.command == 20),
                              None)
             if first_nav is None or first_nav.command != 22:
                 self._text(2, "Auto: Missing Takeoff Cmd")
@@ -260,6 +271,11 @@ class Vehicle:
             self._active = self.mission.item(self.current_seq)
         elif self.current_seq < self.mission.count:
             self._active = self.mission.item(self.current_seq)  # take the new item at once
+            if (self.autopilot == "ardupilot" and self.mode == "AUTO" and not self.landed
+                    and change.first <= self.current_seq + 3 and change.last >= self.current_seq):
+                # ArduCopter/Rover's mission change detector (the current item and the next 3): real
+                # SITL says this once per item written there (tests/data/ardupilot-copter-inflight.tlog)
+                self._text(2, "Auto mission changed, restarted command")
         elif not (self.mode == "AUTO" and self._active is not None):
             self.current_seq = 1 if self.mission.has_home_item else 0
         if self.mode != "AUTO" and self.mission_state == MISSION_STATE_COMPLETE:
@@ -374,6 +390,11 @@ class Vehicle:
         return x, y, z
 
     def _auto_target(self) -> tuple[float, float, float] | None:
+        if self.auto_waiting_since_s is not None:
+            if self.sim_time_s - self.auto_waiting_since_s >= self.disarm_delay_s:
+                self.auto_waiting_since_s = None
+                self._disarm()
+            return None
         for _ in range(64):  # run DO commands (instantaneous) until a nav item
             if self.current_seq < self.mission.count:
                 self._active = self.mission.item(self.current_seq)

@@ -417,4 +417,22 @@ def test_auto__refused_without_a_mission_or_on_the_ground_without_a_takeoff_item
                     for i, it in enumerate(with_takeoff)]
     assert g.upload(with_takeoff) == A.MAV_MISSION_ACCEPTED
     assert g.command(176, 1, 3).result == 0
+    assert g.command(300, 0, 0).result == 0  # MISSION_START: ArduCopter waits for it on the ground
     assert g.fly_until(lambda: g.core.vehicle.relative_alt_m > 9.0, max_s=20)
+
+
+def test_auto__on_the_ground_the_takeoff_must_be_the_current_item_and_mission_start_is_needed():
+    g = make()
+    items = route(3)
+    items.insert(1, MissionItem(seq=1, frame=6, command=22, x=0, y=0, z=10.0))
+    items = [MissionItem(**{**{f: getattr(it, f) for f in MissionItem.__dataclass_fields__}, "seq": i})
+             for i, it in enumerate(items)]
+    assert g.upload(items) == A.MAV_MISSION_ACCEPTED
+    assert g.command(176, 1, 4).result == 0 and g.command(400, 1).result == 0
+    g.send(A.MAVLink_mission_set_current_message(1, 1, 3))
+    assert g.command(176, 1, 3).result == 4  # real ArduCopter: "Auto: Missing Takeoff Cmd" (item 3 current)
+    g.send(A.MAVLink_mission_set_current_message(1, 1, 1))
+    assert g.command(176, 1, 3).result == 0  # the take-off current: AUTO accepted
+    g.advance(12.0)  # no MISSION_START: waits on the ground, disarms after DISARM_DELAY (10 s)
+    assert not g.core.vehicle.armed and g.core.vehicle.relative_alt_m < 1.0
+    assert "Disarming motors" in [m.text for _, m in g.out if m.get_type() == "STATUSTEXT"]

@@ -98,3 +98,14 @@ def test_fake_refuses_an_upload_while_booting_like_real_arducopter():
     assert fake == real
     texts = [m.text for _, m in capture if m.get_type() == "STATUSTEXT"]
     assert texts[0] == "Only 0 items are supported"
+
+
+def test_fake_takes_partial_writes_and_a_whole_upload_in_flight_like_real_arducopter():
+    """Real ArduCopter in AUTO flying item 3: partial writes of items 4 then 3 (the client's
+    in-flight replacement), read-back, then a whole 7-item upload in flight, RTL."""
+    capture = read_capture(DATA / "ardupilot-copter-inflight.tlog")
+    real, fake = replay(capture, storage_ready_s=0.3)
+    assert ("MISSION_ACK", 0) in real and real.count(("MISSION_REQUEST", 4)) >= 2  # partial and whole
+    assert fake == real
+    texts = [m.text for _, m in capture if m.get_type() == "STATUSTEXT"]
+    assert texts.count("Auto mission changed, restarted command") >= 6

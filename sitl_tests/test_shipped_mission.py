@@ -46,7 +46,8 @@ def test_shipped_copter_mission__uploads_with_the_command_and_flies_above_the_te
         gcs.wait_heartbeat()
         assert gcs.command(176, 1, 4).result == 0  # GUIDED
         assert gcs.command(400, 1).result == 0
-        assert gcs.command(176, 1, 3).result == 0  # AUTO: the mission's TAKEOFF item lifts it
+        assert gcs.command(176, 1, 3).result == 0  # AUTO (the TAKEOFF item is current)
+        assert gcs.command(300, 0, 0).result == 0  # MISSION_START: ArduCopter on the ground waits for it
         reached = []
         while not reached or reached[-1] < last_wp:
             msg = gcs.expect("MISSION_ITEM_REACHED", timeout_s=20)

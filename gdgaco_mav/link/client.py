@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from gdgaco_mav.config import LinkParams
 from gdgaco_mav.errors import LinkError, MissionTransferError
 from gdgaco_mav.link.results import MissionResult
-from gdgaco_mav.link.transfer import MissionTransferClient, Progress, TransferOutcome
-from gdgaco_mav.link.verify import readback_differences
+from gdgaco_mav.link.transfer import MissionTransferClient, Operation, Progress, TransferOutcome
+from gdgaco_mav.link.verify import readback_differences, stored_item
 from gdgaco_mav.mission.items import MAV_MISSION_TYPE_MISSION, MissionItem
 from gdgaco_mav.mission.mission import Mission
 
@@ -48,6 +49,9 @@ class MissionClient:
         self.link = link
         self.not_ready_retries = not_ready_retries  #: see :meth:`upload`
         self.not_ready_wait_s = not_ready_wait_s
+        #: the items this client last put on the vehicle completely (what :meth:`replace` diffs against)
+        self.on_vehicle: tuple[MissionItem, ...] | None = None
+        self.last_replace: ReplacePlan | None = None
         if params is None:
             params = LinkParams()
         kw: dict[str, Any] = dict(timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
@@ -141,8 +145,11 @@ class MissionClient:
                 log.warning("upload refused with %s (%s): retrying in %g s (retry %d of %d)",
                             exc.result.mav_name, why, wait_s, attempt, retries)
                 self._pump(wait_s)
+        self.on_vehicle = None  # known again once verified (or trusted: the ACK said ACCEPTED)
         if verify or outcome.ack_lost:
             self.verify(items, autopilot=autopilot, mission_type=mission_type)
+        if mission_type == MAV_MISSION_TYPE_MISSION:
+            self.on_vehicle = items
         return outcome
 
     def _not_ready_reason(self, result: MissionResult) -> str:
@@ -195,3 +202,73 @@ class MissionClient:
                 raise MissionTransferError("partial write read-back differs: " + "; ".join(diffs),
                                            result=MissionResult.VERIFY_MISMATCH)
         return outcome
+
+    # --- in-flight replacement -------------------------------------------------------------------
+    def replace(self, mission: Mission | Sequence[MissionItem], *, current_seq: int | None,
+                progress: ProgressCallback | None = None) -> TransferOutcome:
+        """Put ``mission`` on the vehicle the way ArduPilot takes it best while it flies one.
+
+        When the vehicle holds a mission this client uploaded with the same number of items, only
+        the items whose stored form changed are written (MISSION_WRITE_PARTIAL_LIST), the items
+        after the one being flown (``current_seq``) first and that one last, so the vehicle keeps
+        flying a consistent target until its own item is replaced (ArduCopter/Rover restart the
+        current command whenever it or the next few change: "Auto mission changed, restarted
+        command"). Otherwise (first upload, other length, PX4, unknown current item): the whole
+        mission. :attr:`last_replace` says what was written."""
+        items = tuple(mission.items) if isinstance(mission, Mission) else tuple(mission)
+        autopilot = mission.autopilot if isinstance(mission, Mission) else self.autopilot()
+        plan = plan_replacement(self.on_vehicle, items, current_seq=current_seq, autopilot=autopilot)
+        self.last_replace = plan
+        if plan.full:
+            log.info("replacing the mission: whole upload (%s)", plan.reason)
+            return self.upload(mission, progress=progress)
+        log.info("replacing the mission: partial writes %s (%s)", list(plan.ranges), plan.reason)
+        outcome = None
+        for first, last in plan.ranges:
+            outcome = self._checked(self.machine.start_partial_write(self.link.clock(), items[first:last + 1]),
+                                    progress)
+        self.on_vehicle = items
+        if outcome is None:  # nothing changed
+            return TransferOutcome(operation=Operation.PARTIAL_WRITE, result=MissionResult.ACCEPTED)
+        return outcome
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ReplacePlan:
+    """How a mission replaces the one on the vehicle: ``full`` upload, or partial writes of
+    ``ranges`` (inclusive seq ranges, in the order written)."""
+
+    full: bool
+    ranges: tuple[tuple[int, int], ...] = ()
+    reason: str = ""
+
+    @property
+    def items_written(self) -> int:
+        return sum(b - a + 1 for a, b in self.ranges)
+
+
+def plan_replacement(old: Sequence[MissionItem] | None, new: Sequence[MissionItem], *, current_seq: int | None,
+                     autopilot: str = "ardupilot") -> ReplacePlan:
+    """Which items to write to turn ``old`` (on the vehicle) into ``new`` (see :meth:`MissionClient.replace`)."""
+    if autopilot != "ardupilot":
+        return ReplacePlan(full=True, reason="partial writes are used on ArduPilot only")
+    if old is None:
+        return ReplacePlan(full=True, reason="the mission on the vehicle is not known")
+    if len(old) != len(new):
+        return ReplacePlan(full=True, reason=f"{len(old)} items on the vehicle, {len(new)} new")
+    if current_seq is None or not 0 < current_seq < len(new):
+        return ReplacePlan(full=True, reason="the item being flown is not known")
+    changed = [i for i in range(1, len(new))  # item 0 is home: never written
+               if readback_differences([old[i]], [stored_item(new[i], autopilot=autopilot)], autopilot=autopilot,
+                                       home_item=False)]
+    if not changed:
+        return ReplacePlan(full=False, ranges=(), reason="no item changed")
+    after = [i for i in changed if i > current_seq]
+    upto = [i for i in changed if i <= current_seq]
+    ranges = [r for r in (_span(after), _span(upto)) if r is not None]
+    return ReplacePlan(full=False, ranges=tuple(ranges),
+                       reason=f"{len(changed)} of {len(new)} items changed, item {current_seq} being flown")
+
+
+def _span(seqs: list[int]) -> tuple[int, int] | None:
+    return (min(seqs), max(seqs)) if seqs else None
