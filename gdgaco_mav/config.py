@@ -362,6 +362,8 @@ class TrafficParams:
     #: geoid undulation N of the operating area (EGM96/EGM2008, m): AMSL = ellipsoid height - N.
     #: Unset: WGS84 ellipsoid heights (Remote ID altitude_geodetic) are refused, never taken as AMSL.
     geoid_undulation_m: float | None = None
+    #: or a PROJ vertical grid of N (GeoTIFF/GTX, e.g. us_nga_egm96_15.tif from PROJ-data): N where each report is
+    geoid_grid: str = ""
     #: local QNH (hPa) to turn pressure altitudes (Remote ID altitude_barometric) into AMSL; unset: refused
     qnh_hpa: float | None = None
     min_altitude_m: float = -500.0  #: a report below this AMSL altitude is implausible (rejected)
@@ -372,6 +374,8 @@ class TrafficParams:
         _check(0 <= self.own_icao <= 0xFFFFFF, "own_icao: must be a 24-bit ICAO address (0 = none)")
         _check(self.geoid_undulation_m is None or abs(self.geoid_undulation_m) <= 120,
                "geoid_undulation_m: the geoid lies within -110..+90 m of the ellipsoid")
+        _check(not (self.geoid_grid and self.geoid_undulation_m is not None),
+               "geoid_grid/geoid_undulation_m: give one of them")
         _check(self.qnh_hpa is None or 850 <= self.qnh_hpa <= 1100, "qnh_hpa: must be in 850..1100 hPa")
         _check(self.min_altitude_m < self.max_altitude_m, "min_altitude_m: must be < max_altitude_m")
         keys = [(s.system, s.component) for s in self.sources]

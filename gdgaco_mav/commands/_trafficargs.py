@@ -24,6 +24,8 @@ def add_traffic_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--geoid-undulation", type=float, metavar="M",
                    help="geoid height N of the area (EGM96/EGM2008, m): converts Remote ID ellipsoid heights "
                         "(AMSL = h - N); without it they are refused")
+    g.add_argument("--geoid-grid", metavar="FILE",
+                   help="or a PROJ vertical grid of the geoid (GeoTIFF/GTX, e.g. us_nga_egm96_15.tif)")
     g.add_argument("--qnh", type=float, metavar="HPA", help="local QNH: converts pressure altitudes to AMSL")
 
 
@@ -40,6 +42,11 @@ def with_traffic_args(cfg: Any, args: argparse.Namespace) -> Any:
         changes["own_remote_id"] = args.own_remote_id
     if getattr(args, "geoid_undulation", None) is not None:
         changes["geoid_undulation_m"] = args.geoid_undulation
+        changes["geoid_grid"] = ""  # the option replaces a grid of the config
+    if getattr(args, "geoid_grid", None):
+        changes["geoid_grid"] = args.geoid_grid
+        if getattr(args, "geoid_undulation", None) is None:
+            changes["geoid_undulation_m"] = None
     if getattr(args, "qnh", None) is not None:
         changes["qnh_hpa"] = args.qnh
     given = getattr(args, "traffic_source", None) or []

@@ -24,6 +24,7 @@ from typing import Literal
 
 from gdgaco_mav.config import ThreatParams, TrafficParams, TrafficSourceParams
 from gdgaco_mav.geo.frame import LocalFrame
+from gdgaco_mav.geo.geoid import ConstantGeoid, GridGeoid
 from gdgaco_mav.world.obstacles import MovingObstacle
 
 log = logging.getLogger(__name__)
@@ -227,7 +228,8 @@ class TrafficTable:
     * The position is dated ``now_s - age_s``. Without a valid horizontal velocity the velocity
       is estimated from successive positions; the vertical velocity is used only when valid.
     * Altitudes → AMSL, the first of the report's altitudes that can be converted: AMSL and QNH
-      as they are, WGS84 ellipsoid heights minus ``geoid_undulation_m``, pressure altitudes on
+      as they are, WGS84 ellipsoid heights minus the geoid undulation (``geoid_undulation_m``
+      or N from ``geoid_grid`` at the report's position), pressure altitudes on
       ``qnh_hpa``, heights above home plus the home altitude (:meth:`set_home_altitude`), then
       the source's ``altitude_offset_m``. A source's ``altitude_reference`` (``[[traffic.sources]]``)
       says what its first altitude really is when the message's label is wrong. An altitude that
@@ -268,6 +270,9 @@ class TrafficTable:
         self._strikes: dict[str, int] = {}
         self._expiry: list[tuple[float, str]] = []  #: (track time, key) heap, stale entries skipped
         self._sources = {(s.system, s.component): s for s in self.traffic.sources}
+        tp = self.traffic
+        self._geoid = (GridGeoid(tp.geoid_grid) if tp.geoid_grid else
+                       ConstantGeoid(tp.geoid_undulation_m) if tp.geoid_undulation_m is not None else None)
 
     # --- own ship ------------------------------------------------------------------------
     def add_own_icao(self, icao: int) -> None:
@@ -294,12 +299,13 @@ class TrafficTable:
     def _source(self, o: TrafficObservation) -> TrafficSourceParams | None:
         return self._sources.get((o.source_system, o.source_component)) or self._sources.get((o.source_system, 0))
 
-    def _to_amsl(self, value_m: float, datum: AltitudeDatum) -> float | None:
+    def _to_amsl(self, value_m: float, datum: AltitudeDatum, lat_deg: float, lon_deg: float) -> float | None:
         tp = self.traffic
         if datum in (AltitudeDatum.AMSL, AltitudeDatum.QNH):
             return value_m
-        if datum is AltitudeDatum.WGS84_ELLIPSOID and tp.geoid_undulation_m is not None:
-            return value_m - tp.geoid_undulation_m
+        if datum is AltitudeDatum.WGS84_ELLIPSOID and self._geoid is not None:
+            n = self._geoid.undulation_at(lat_deg, lon_deg)
+            return None if n is None else value_m - n
         if datum is AltitudeDatum.PRESSURE and tp.qnh_hpa is not None:
             z = pressure_to_qnh_altitude_m(value_m, tp.qnh_hpa)
             return z if math.isfinite(z) else None
@@ -309,21 +315,22 @@ class TrafficTable:
 
     def _refuse(self, datum: AltitudeDatum) -> None:
         if not self.altitude_refused[datum.value]:
-            why = {AltitudeDatum.WGS84_ELLIPSOID: "WGS84 ellipsoid height and no [traffic] geoid_undulation_m",
+            why = {AltitudeDatum.WGS84_ELLIPSOID: "WGS84 ellipsoid height and no geoid undulation there "
+                                                  "([traffic] geoid_undulation_m or geoid_grid)",
                    AltitudeDatum.PRESSURE: "pressure altitude (1013.25 hPa) and no [traffic] qnh_hpa",
                    AltitudeDatum.HOME: "height above home and the home altitude is not known yet"}
             log.warning("traffic altitude refused: %s; such tracks span every height",
                         why.get(datum, f"height above {datum.value}: no datum to convert it from"))
         self.altitude_refused[datum.value] += 1
 
-    def _altitude(self, o: TrafficObservation) -> tuple[float, str]:
+    def _altitude(self, o: TrafficObservation) -> tuple[float, str]:  # o has a position
         src = self._source(o)
         offset = src.altitude_offset_m if src is not None else 0.0
         for i, alt in enumerate(o.altitudes):
             datum = alt.datum
             if i == 0 and src is not None and src.altitude_reference != "reported":
                 datum = AltitudeDatum(src.altitude_reference)
-            z = self._to_amsl(alt.value_m, datum)
+            z = self._to_amsl(alt.value_m, datum, o.lat_deg, o.lon_deg)
             if z is None:
                 self._refuse(datum)
                 continue

@@ -233,3 +233,18 @@ def test_a_consistent_constant_velocity_stream_is_always_accepted(heading, speed
                                   alt_m=500 + climb * tk, heading_deg=heading, speed_m_s=speed, climb_m_s=climb), tk))
     assert outs[0] is Outcome.NEW_TRACK and all(o is Outcome.ACCEPTED for o in outs[1:])
     assert not t.rejected and t.tracks((n - 1) * period)[0].reports == n
+
+
+def test_remote_id__ellipsoid_height_with_a_geoid_grid_and_refused_outside_it(tmp_path):
+    from tests.geo.test_geoid import gtx
+
+    grid = gtx(tmp_path / "n.gtx")  # N = 40 + (lat - 49) + 2 (lon - 7) over 49..52 N, 7..10 E
+    t = table(TrafficParams(geoid_grid=str(grid)))
+    alt = (Altitude(value_m=400.0, datum=AltitudeDatum.WGS84_ELLIPSOID),)
+    t.ingest(rid("aa", altitudes=alt, lat=50.0, lon=8.0), 0.0)  # N = 43
+    assert t.tracks(0.0)[0].z_m == pytest.approx(357.0, abs=1e-3)
+    far = TrafficTable(LocalFrame(origin_lat_deg=10.0, origin_lon_deg=10.0), traffic=TrafficParams(geoid_grid=str(grid)))
+    far.ingest(rid("bb", altitudes=alt, lat=10.0, lon=10.0), 0.0)
+    assert math.isnan(far.tracks(0.0)[0].z_m) and far.altitude_refused["wgs84_ellipsoid"] == 1
+    with pytest.raises(ValueError, match="give one of them"):
+        TrafficParams(geoid_grid=str(grid), geoid_undulation_m=47.0)
