@@ -244,7 +244,8 @@ class TrafficTable:
       track_velocity_tolerance_m_s · Δt``. After ``track_reset_after`` consecutive rejections of
       the last two kinds the track restarts from the latest report.
     * The own vehicle is never a track: ``own_icao`` (ADS-B), ``own_remote_ids`` (Remote ID),
-      Remote ID reports of the local system, and Remote ID relayed by ``own_system_id``.
+      and Remote ID reports of the local system (an all-zero ``id_or_mac``; MAVLink fills it
+      only for other aircraft, so Remote ID of others relayed by the own autopilot stays traffic).
     * Tracks are kept by key and expire ``track_expiry_s`` after their last accepted position
       (a heap of expiry times: ingest costs the same with 10 or 10 000 tracks).
     """
@@ -252,7 +253,7 @@ class TrafficTable:
     def __init__(self, frame: LocalFrame, *, params: ThreatParams | None = None,
                  traffic: TrafficParams | None = None,
                  world_bounds_local: tuple[float, float, float, float] | None = None,
-                 own_icao: int | None = None, own_system_id: int | None = None,
+                 own_icao: int | None = None,
                  own_remote_ids: tuple[str, ...] = (), home_alt_amsl_m: float | None = None) -> None:
         self.frame = frame
         self.params = params if params is not None else ThreatParams()
@@ -260,7 +261,6 @@ class TrafficTable:
         self.world_bounds_local = world_bounds_local
         self.own_icaos: set[int] = {i for i in (own_icao, self.traffic.own_icao or None) if i}
         self.own_remote_ids: set[str] = {s for s in (*own_remote_ids, self.traffic.own_remote_id) if s}
-        self.own_system_id = own_system_id
         self.home_alt_amsl_m = home_alt_amsl_m
         self.rejected: Counter[str] = Counter()
         self.altitude_refused: Counter[str] = Counter()  #: datum → altitudes not converted
@@ -291,8 +291,7 @@ class TrafficTable:
         if o.icao_address is not None and o.icao_address in self.own_icaos:
             return True
         if o.source == "remote_id":
-            return (o.from_local_system or o.ident in self.own_remote_ids
-                    or (self.own_system_id is not None and o.source_system == self.own_system_id))
+            return o.from_local_system or o.ident in self.own_remote_ids
         return False
 
     # --- conversion ----------------------------------------------------------------------

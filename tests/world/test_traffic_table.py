@@ -127,12 +127,12 @@ def test_track_restarts_after_consecutive_rejections():
 
 
 def test_own_vehicle_is_never_a_track():
-    t = table(TrafficParams(own_remote_id="OWN-UAS"), own_icao=0xABC123, own_system_id=1)
+    t = table(TrafficParams(own_remote_id="OWN-UAS"), own_icao=0xABC123)
     assert t.ingest(adsb(icao=0xABC123), 0.0) is Outcome.OWN
-    assert t.ingest(rid("aa", sys=1), 0.0) is Outcome.OWN  # relayed by the own autopilot
+    assert t.ingest(rid("aa", sys=1), 0.0) is Outcome.NEW_TRACK  # another UA, relayed by the own autopilot
     assert t.ingest(rid("OWN-UAS", sys=9), 0.0) is Outcome.OWN
     assert t.ingest(rid("local-9-1", sys=9, local=True), 0.0) is Outcome.OWN
-    assert t.tracks(0.0) == [] and not t.rejected and t.own == 4
+    assert [x.key for x in t.tracks(0.0)] == ["rid:aa"] and not t.rejected and t.own == 3
 
 
 def test_own_icao_learnt_later_drops_its_track():
