@@ -41,9 +41,12 @@ test-fast: $(STAMP)
 # coverage-guided with atheris (the [fuzz] extra; hypothesis with many examples without it).
 # Crashing inputs go to out/fuzz/<format>/; the last lines give cases, crashes and cases/s.
 FUZZ_SECONDS ?= 60
+TRAFFIC_FUZZ_EXAMPLES ?= 2000
 fuzz: $(STAMP)
 	-$(BIN)/pip install --quiet -c constraints.txt -e '.[fuzz]'
 	$(BIN)/python -m tests.fuzz.run_fuzz --seconds $(FUZZ_SECONDS)
+	# MAVLink telemetry and traffic streams: 2000 hypothesis cases per test (~2.5 min; docs/performance.md)
+	GDGACO_FUZZ_EXAMPLES=$(TRAFFIC_FUZZ_EXAMPLES) $(BIN)/python -m pytest -q -p no:cacheprovider tests/fuzz/test_traffic_fuzz.py --durations=0
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do m=$$(basename $$f .py); echo "== $$m"; $(BIN)/python -m benchmarks.$$m || exit 1; done

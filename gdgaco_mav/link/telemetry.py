@@ -103,6 +103,7 @@ class Telemetry:
         self._traffic: list[TrafficObservation] = []
         self.traffic_latest: dict[str, TrafficObservation] = {}  #: track key ("adsb:ABC123") → last report
         self.traffic_dropped: Counter[str] = Counter()  #: message type → reports that could not be decoded
+        self._utc_offset_s: float | None = None  #: UTC − clock, from SYSTEM_TIME (Remote ID report ages)
         self.ignored_positions = 0  #: GLOBAL_POSITION_INT dropped because lat = lon = 0
         self._battery_status_s: float | None = None
 
@@ -119,9 +120,12 @@ class Telemetry:
         """Fold one message in (unknown or foreign messages are ignored)."""
         kind = msg.get_type()
         if kind in TRAFFIC_MESSAGES:
-            self._on_traffic(kind, msg)
+            self._on_traffic(kind, now_s, msg)
             return
         if msg.get_srcSystem() != self.system_id:
+            return
+        if kind == "SYSTEM_TIME":
+            self._on_system_time(now_s, msg)
             return
         handler = _UPDATES.get(kind)
         if handler is not None:
@@ -186,9 +190,18 @@ class Telemetry:
     def _reached(self, now_s: float, m: Any) -> dict[str, Any]:
         return dict(reached_seq=int(m.seq))
 
-    def _on_traffic(self, kind: str, m: Any) -> None:
+    def _on_system_time(self, now_s: float, m: Any) -> None:
+        usec = int(m.time_unix_usec)
+        if 1e15 < usec < 1e17:  # 2001..5138: a GNSS time, not 0 (no fix yet) or garbage
+            self._utc_offset_s = usec / 1e6 - now_s
+
+    def utc_s(self, now_s: float) -> float | None:
+        """UTC (s since 1970) at clock time ``now_s`` from the vehicle's SYSTEM_TIME, if it sent one."""
+        return None if self._utc_offset_s is None else now_s + self._utc_offset_s
+
+    def _on_traffic(self, kind: str, now_s: float, m: Any) -> None:
         try:
-            obs = decode_traffic(m)
+            obs = decode_traffic(m, utc_s=self.utc_s(now_s))
         except TrafficDecodeError as exc:
             self.traffic_dropped[kind] += 1
             log.debug("%s dropped: %s", kind, exc)
@@ -206,6 +219,9 @@ _UPDATES = {
     "MISSION_CURRENT": Telemetry._mission_current,
     "MISSION_ITEM_REACHED": Telemetry._reached,
 }
+
+#: every message type ``Telemetry.update`` reads (the fuzzers cover each)
+READ_MESSAGES: tuple[str, ...] = (*_UPDATES, *TRAFFIC_MESSAGES, "SYSTEM_TIME")
 
 #: Streams a planner needs and the rates it asks for (message id → Hz)
 DEFAULT_STREAMS: dict[int, float] = {

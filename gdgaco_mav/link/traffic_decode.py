@@ -126,8 +126,18 @@ def _odid_altitude(name: str, value: Any, datum: AltitudeDatum) -> Altitude | No
     return None if v == ODID_ALT_UNKNOWN_M else Altitude(value_m=v, datum=datum)
 
 
-def decode_remote_id(msg: Any) -> TrafficObservation:
-    """One OPEN_DRONE_ID_LOCATION (any object with its attribute names) → an observation."""
+def remote_id_age_s(timestamp_s: float, utc_s: float | None) -> float:
+    """Age of a Remote ID position from its ``timestamp`` (seconds after the full hour, UTC;
+    0xFFFF unknown) and the current UTC; 0 when either is unknown (dated on receipt)."""
+    if utc_s is None or not (math.isfinite(timestamp_s) and 0.0 <= timestamp_s < 3600.0):
+        return 0.0
+    age = (utc_s % 3600.0 - timestamp_s) % 3600.0
+    return age if age < 3000.0 else 0.0  # "from the future" (clock skew up to 10 min): dated on receipt
+
+
+def decode_remote_id(msg: Any, *, utc_s: float | None = None) -> TrafficObservation:
+    """One OPEN_DRONE_ID_LOCATION (any object with its attribute names) → an observation; with the
+    current UTC (``utc_s``, e.g. from the vehicle's SYSTEM_TIME) its age comes from ``timestamp``."""
     raw = getattr(msg, "id_or_mac", b"")
     raw = bytes(raw) if isinstance(raw, (list, tuple, bytes, bytearray)) else str(raw).encode("latin-1", "replace")
     raw = raw.rstrip(b"\x00")
@@ -159,18 +169,18 @@ def decode_remote_id(msg: Any) -> TrafficObservation:
             source="remote_id", ident=ident, lat_deg=lat, lon_deg=lon, altitudes=tuple(a for a in alts if a),
             velocity_east_m_s=east, velocity_north_m_s=north, velocity_up_m_s=up,
             horizontal_velocity_valid=h_valid, vertical_velocity_valid=v_valid, from_local_system=local,
-            source_system=sys, source_component=comp)
+            age_s=remote_id_age_s(float(msg.timestamp), utc_s), source_system=sys, source_component=comp)
     except ValueError as exc:
         raise TrafficDecodeError(f"OPEN_DRONE_ID_LOCATION {ident}: {exc}") from None
 
 
-def decode_traffic(msg: Any) -> TrafficObservation:
+def decode_traffic(msg: Any, *, utc_s: float | None = None) -> TrafficObservation:
     """ADSB_VEHICLE or OPEN_DRONE_ID_LOCATION → an observation (TrafficDecodeError otherwise)."""
     kind = msg.get_type()
     if kind == "ADSB_VEHICLE":
         return decode_adsb(msg)
     if kind == "OPEN_DRONE_ID_LOCATION":
-        return decode_remote_id(msg)
+        return decode_remote_id(msg, utc_s=utc_s)
     raise TrafficDecodeError(f"{kind}: not a traffic message")
 
 

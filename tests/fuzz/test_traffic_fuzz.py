@@ -44,13 +44,13 @@ FRAME = LocalFrame(origin_lat_deg=50.1, origin_lon_deg=8.5)
 PARAMS = ThreatParams()
 TRAFFIC = TrafficParams(geoid_undulation_m=47.5, qnh_hpa=1013.25)
 
-READ = sorted(set(telemetry_mod._UPDATES) | set(TRAFFIC_MESSAGES))  # every message the product reads
+READ = sorted(telemetry_mod.READ_MESSAGES)  # every message the product's telemetry reads
 CLASSES = {name: mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{name}")] for name in READ}
 
 
 def test_the_fuzzers_cover_every_message_the_product_reads():
     assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "HOME_POSITION", "BATTERY_STATUS", "SYS_STATUS", "MISSION_CURRENT",
-            "MISSION_ITEM_REACHED", "ADSB_VEHICLE", "OPEN_DRONE_ID_LOCATION"} <= set(READ)
+            "MISSION_ITEM_REACHED", "ADSB_VEHICLE", "OPEN_DRONE_ID_LOCATION", "SYSTEM_TIME"} <= set(READ)
 
 
 @contextmanager
@@ -89,6 +89,7 @@ def _template(name: str):
         "SYS_STATUS": lambda: m.MAVLink_sys_status_message(0, 0, 0, 0, 16000, 1500, 80, 0, 0, 0, 0, 0, 0),
         "MISSION_CURRENT": lambda: m.MAVLink_mission_current_message(3, 8, 2, 0),
         "MISSION_ITEM_REACHED": lambda: m.MAVLink_mission_item_reached_message(2),
+        "SYSTEM_TIME": lambda: m.MAVLink_system_time_message(1_765_800_000_000_000, 1000),
         "ADSB_VEHICLE": lambda: m.MAVLink_adsb_vehicle_message(0xABC123, *e7, 0, 700_000, 9000, 5000, -100,
                                                                 b"QFA12", 1, 1, 0x1FF, 1200),
         "OPEN_DRONE_ID_LOCATION": lambda: m.MAVLink_open_drone_id_location_message(

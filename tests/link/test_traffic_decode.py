@@ -167,3 +167,34 @@ def test_companion_traffic_options_override_the_config():
             traffic_source(bad)
     with pytest.raises(UsageError, match="geoid_undulation_m"):
         with_traffic_args(load_config(), p.parse_args(["--geoid-undulation", "500"]))
+
+
+@pytest.mark.parametrize("timestamp, utc, age", [
+    (1800.0, 7 * 3600 + 1803.5, 3.5),  # 3.5 s old
+    (3599.0, 8 * 3600 + 1.0, 2.0),  # across the full hour
+    (1800.0, None, 0.0),  # no UTC yet: dated on receipt
+    (65535.0, 7 * 3600 + 1800.0, 0.0),  # 0xFFFF: unknown
+    (1805.0, 7 * 3600 + 1800.0, 0.0),  # 5 s in the future (clock skew): dated on receipt
+])
+def test_remote_id_age_from_its_timestamp_and_utc(timestamp, utc, age):
+    from gdgaco_mav.link.traffic_decode import remote_id_age_s
+
+    assert remote_id_age_s(timestamp, utc) == pytest.approx(age)
+
+
+def test_telemetry__remote_id_dated_by_the_vehicles_system_time():
+    from gdgaco_mav.link.mavlink import new_codec
+    from gdgaco_mav.link.telemetry import Telemetry
+
+    t = Telemetry(system_id=1)
+    rx = new_codec(255, 190)
+    utc_us = 1_765_800_000_000_000 + 1_000_000 * 1234  # some hour + 1234 s... as seconds after the hour below
+    st = rx.parse_buffer(mav.MAVLink_system_time_message(utc_us, 5000).pack(new_codec(1, 1)))[0]
+    t.update(100.0, st)
+    after_hour = (utc_us / 1e6) % 3600.0
+    m = rid_msg()
+    m.timestamp = after_hour - 4.0
+    t.update(102.0, m)  # 2 s later on our clock: the position is 6 s old
+    (o,) = t.drain_traffic()
+    assert o.age_s == pytest.approx(6.0, abs=1e-3)
+    assert Telemetry().utc_s(5.0) is None
