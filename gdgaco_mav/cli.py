@@ -22,7 +22,7 @@ from gdgaco_mav import __version__
 from gdgaco_mav.errors import user_message
 
 #: Sub-commands in the order ``--help`` lists them (module names under gdgaco_mav.commands).
-COMMANDS: tuple[str, ...] = ("terrain", "simulate", "plan", "upload", "download", "companion")
+COMMANDS: tuple[str, ...] = ("terrain", "simulate", "plan", "upload", "download", "companion", "experiment")
 
 _NEGATIVE_VALUE = re.compile(r"^-[\d.]")
 

@@ -19,6 +19,7 @@ from gdgaco_mav.config import PlannerParams
 from gdgaco_mav.plan.gdgaco import plan_gdgaco
 from gdgaco_mav.plan.problem import Problem
 from gdgaco_mav.plan.result import PlanResult, path_result
+from gdgaco_mav.plan.termination import Termination
 
 
 def pheromone_view(problem: Problem) -> Problem:
@@ -29,11 +30,10 @@ def pheromone_view(problem: Problem) -> Problem:
 
 
 def plan_maco(problem: Problem, *, params: PlannerParams, seed: int, warm_start: PlanResult | None,
-              time_budget_s: float, t_start: float) -> PlanResult:
+              t_start: float, termination: Termination) -> PlanResult:
     view = pheromone_view(problem)
     p = dataclasses.replace(params, mode="paper", gain=True)
-    res = plan_gdgaco(view, params=p, seed=seed, warm_start=warm_start, time_budget_s=time_budget_s,
-                      t_start=t_start)
+    res = plan_gdgaco(view, params=p, seed=seed, warm_start=warm_start, t_start=t_start, termination=termination)
     if not res.ok:
         return dataclasses.replace(res, planner="maco")
     cells = np.asarray(res.cells, dtype=np.int64)

@@ -13,7 +13,8 @@ The optimiser cores are small and written here (numpy, one ``Generator`` per run
 taken from niapy: the budget (population = ``params.ants``, generations = ``params.iterations``,
 ``stall_iterations``, ``time_budget_s``), the convergence history per generation and the seeding
 must be exactly those of the colony for the comparison to be paired, which niapy's task/stopping
-machinery does not give without wrapping every algorithm. Each core is the textbook form:
+machinery does not give without wrapping every algorithm. They stop on the same injected
+:class:`~gdgaco_mav.plan.termination.Termination` as the colony. Each core is the textbook form:
 
 * **MGA** (after Elhoseny et al. 2018's modified GA: elitism, tournament selection, blend
   crossover, Gaussian mutation whose step shrinks over the generations);
@@ -36,6 +37,7 @@ from gdgaco_mav.config import PlannerParams
 from gdgaco_mav.plan._graph_kernels import edge_length, moving_edge_distance, node_xy
 from gdgaco_mav.plan.problem import Problem
 from gdgaco_mav.plan.result import PlanResult, PlanStatus, empty_result, path_result
+from gdgaco_mav.plan.termination import Termination
 
 #: control points per candidate route
 CONTROL_POINTS = 4
@@ -285,13 +287,15 @@ _CORES = {"mga": _GA, "fa": _FA, "gwo": _GWO}
 
 
 def plan_metaheuristic(problem: Problem, *, algorithm: str, params: PlannerParams, seed: int,
-                       time_budget_s: float, t_start: float) -> PlanResult:
+                       t_start: float, termination: Termination | None = None) -> PlanResult:
     """Run one population baseline (``"mga"``, ``"fa"``, ``"gwo"``) on ``problem``.
 
     Population ``params.ants``, at most ``params.iterations`` generations, stop after
-    ``params.stall_iterations`` without improvement or at the time budget. ``history`` holds the
-    best penalised objective after each generation.
+    ``params.stall_iterations`` without improvement or when ``termination`` says so (a wall-clock
+    budget for an interactive plan, none in the simulation). ``history`` holds the best penalised
+    objective after each generation.
     """
+    termination = termination if termination is not None else Termination()
     if problem.kind != "ground":
         return empty_result(status=PlanStatus.INVALID_INPUT, reason="ground_only", planner=algorithm, seed=seed,
                             problem=problem, plan_time_s=time.perf_counter() - t_start)
@@ -325,7 +329,7 @@ def plan_metaheuristic(problem: Problem, *, algorithm: str, params: PlannerParam
             stall += 1
         elapsed = time.perf_counter() - t_start
         history.append((best_f, elapsed))
-        if stall >= params.stall_iterations or elapsed >= time_budget_s:
+        if stall >= params.stall_iterations or termination.reason(it):
             break
     nodes, bad = obj.nodes(best_x)
     elapsed = time.perf_counter() - t_start

@@ -56,13 +56,13 @@ def plan(problem: Problem, *, planner: Literal["gdgaco", "astar", "maco", "mga",
         return fail(PlanStatus.NO_PATH, "goal_not_traversable")
     if planner == "astar":
         return plan_astar(problem, seed=seed, t_start=t_start)
-    if planner == "maco":
-        return plan_maco(problem, params=params, seed=seed, warm_start=warm_start, time_budget_s=budget,
-                         t_start=t_start)
-    if planner in METAHEURISTICS:
-        return plan_metaheuristic(problem, algorithm=planner, params=params, seed=seed, time_budget_s=budget,
-                                  t_start=t_start)
     if termination is None:
         termination = Termination(budget_s=budget, clock=time.perf_counter)
+    if planner == "maco":
+        return plan_maco(problem, params=params, seed=seed, warm_start=warm_start, t_start=t_start,
+                         termination=termination.restart())
+    if planner in METAHEURISTICS:
+        return plan_metaheuristic(problem, algorithm=planner, params=params, seed=seed, t_start=t_start,
+                                  termination=termination.restart())
     return plan_gdgaco(problem, params=params, seed=seed, warm_start=warm_start, t_start=t_start,
                        termination=termination.restart())

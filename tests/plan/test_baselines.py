@@ -156,3 +156,12 @@ def test_metaheuristics_refuse_air_problems(copter):
 def test_unknown_planner():
     with pytest.raises(InvalidProblemError):
         plan(None, planner="pso")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("name", ["mga", "fa", "gwo", "maco"])
+def test_baselines_stop_on_the_injected_termination(problem, name):
+    from gdgaco_mav.plan.termination import Termination
+
+    r = plan(problem, planner=name, seed=2, params=PlannerParams(ants=8, iterations=50, stall_iterations=50),
+             termination=Termination(max_iterations=3))
+    assert 1 <= r.iterations <= 3 and len(r.history) == r.iterations
