@@ -664,6 +664,9 @@ def load_terrain(paths: PathLike | Sequence[PathLike], *, bounds_wgs84: Sequence
         groups = _groups(sources)
         frame, (x0, y0, x1, y1), label = _area_of_interest(groups, bounds_wgs84, start_goal, margin_m)
         native = min(_native_resolution_m(g, frame) for g in groups)
+        if not (math.isfinite(native) and native > 0):  # a damaged header: pixel size 0 divided by zero
+            raise TerrainFileError(f"{', '.join(s.path for s in sources)}: pixel size {native:g} m: "
+                                   "not a usable raster")
         res = float(resolution_m) if resolution_m is not None else native
         if start_goal is not None and margin_m < 1.5 * res:
             # start and goal must lie inside a cell, not on the edge of the grid: a margin under
