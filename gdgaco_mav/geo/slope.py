@@ -113,6 +113,7 @@ class GroundLeg:
 
 def ground_leg(surface, p_xy, q_xy, *, step_m: float | None = None) -> GroundLeg:
     """Sample the straight leg p→q on ``surface`` (a :class:`~gdgaco_mav.geo.source.SourceSurface`)
+    every half source pixel
     (:meth:`~gdgaco_mav.geo.source.SourceSurface.n_samples`, as the planner does): grade between samples, eq. 4 end to end,
     cross slope from the bilinear surface's gradient, voids. The planner's ground kernel
     (``plan._build_kernels.ground_terrain_ok``) computes the same for each graph edge."""
@@ -122,7 +123,9 @@ def ground_leg(surface, p_xy, q_xy, *, step_m: float | None = None) -> GroundLeg
     if horizontal <= 0:
         return GroundLeg(grade_max_deg=0.0, grade_end_deg=0.0, cross_max_deg=0.0,
                          void=bool(surface.void_at(p_xy[0], p_xy[1])))
-    n = surface.n_samples(p_xy, q_xy, step_m=step_m)
+    from gdgaco_mav.geo.source import GROUND_STEP_PX
+
+    n = surface.n_samples(p_xy, q_xy, step_m=step_m, step_px=GROUND_STEP_PX)
     s = np.linspace(0.0, 1.0, n)
     x = p_xy[0] + (q_xy[0] - p_xy[0]) * s
     y = p_xy[1] + (q_xy[1] - p_xy[1]) * s
@@ -132,7 +135,7 @@ def ground_leg(surface, p_xy, q_xy, *, step_m: float | None = None) -> GroundLeg
     ds = horizontal / (n - 1)
     grade = float(np.max(np.abs(np.diff(h)))) / ds
     gu, gv = bilinear_grad(z, u, v)
-    jac = surface.jacobian(p_xy[0], p_xy[1])
+    jac = 0.5 * (surface.jacobian(p_xy[0], p_xy[1]) + surface.jacobian(q_xy[0], q_xy[1]))  # as the kernel
     gx = gu * jac[0] + gv * jac[2]
     gy = gu * jac[1] + gv * jac[3]
     ex, ey = (q_xy[0] - p_xy[0]) / horizontal, (q_xy[1] - p_xy[1]) / horizontal

@@ -39,8 +39,10 @@ from gdgaco_mav.geo.terrain import Terrain
 
 #: coarse lattice step (cells) on which grid centres are transformed before interpolation
 _LATTICE = 16
-#: sampling step along segments, in source pixels (4 samples per pixel crossed)
+#: sampling step along segments, in source pixels: clearance (4 samples per pixel crossed) ...
 SAMPLE_STEP_PX = 0.25
+#: ... and a rover's grade and cross slope (eq. 4 between samples half a pixel apart)
+GROUND_STEP_PX = 0.5
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -113,7 +115,7 @@ class SourceSurface:
         """Sampling step along a segment: a quarter of the finer pixel spacing, in metres."""
         return SAMPLE_STEP_PX * min(self.raster.pixel_size_m)
 
-    def n_samples(self, p_xy, q_xy, *, step_m: float | None = None) -> int:
+    def n_samples(self, p_xy, q_xy, *, step_m: float | None = None, step_px: float = SAMPLE_STEP_PX) -> int:
         """Samples (ends included) of the segment p→q: one every :data:`SAMPLE_STEP_PX` source
         pixels along its longer pixel axis, as the planner's kernels do (``step_m``: every
         ``step_m`` metres instead)."""
@@ -122,7 +124,7 @@ class SourceSurface:
             return max(2, int(math.ceil(horizontal / float(step_m))) + 1)
         u, v = self.uv(np.array([p_xy[0], q_xy[0]], dtype=float), np.array([p_xy[1], q_xy[1]], dtype=float))
         span = max(abs(float(u[1] - u[0])), abs(float(v[1] - v[0])))
-        return max(2, int(math.ceil(span / SAMPLE_STEP_PX - 1e-9)) + 1)
+        return max(2, int(math.ceil(span / step_px - 1e-9)) + 1)
 
     def uv(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """Fractional pixel coordinates (u = column, v = row; pixel centres at integers)."""

@@ -44,39 +44,6 @@ def _bilinear(z, u, v):
 
 
 @njit(cache=True)
-def _touches(mask, u, v):
-    rows, cols = mask.shape
-    uc = min(max(u, 0.0), cols - 1.0)
-    vc = min(max(v, 0.0), rows - 1.0)
-    c0 = min(int(math.floor(uc)), max(cols - 2, 0))
-    r0 = min(int(math.floor(vc)), max(rows - 2, 0))
-    c1 = min(c0 + 1, cols - 1)
-    r1 = min(r0 + 1, rows - 1)
-    return mask[r0, c0] or mask[r0, c1] or mask[r1, c0] or mask[r1, c1]
-
-
-@njit(cache=True)
-def _bilinear_grad(z, u, v):
-    """(dh/du, dh/dv) of the bilinear surface at (u, v) (one-sided on pixel lines)."""
-    rows, cols = z.shape
-    uc = min(max(u, 0.0), cols - 1.0)
-    vc = min(max(v, 0.0), rows - 1.0)
-    c0 = min(int(math.floor(uc)), max(cols - 2, 0))
-    r0 = min(int(math.floor(vc)), max(rows - 2, 0))
-    c1 = min(c0 + 1, cols - 1)
-    r1 = min(r0 + 1, rows - 1)
-    tc = uc - c0
-    tr = vc - r0
-    dhdu = (z[r0, c1] - z[r0, c0]) * (1.0 - tr) + (z[r1, c1] - z[r1, c0]) * tr
-    dhdv = (z[r1, c0] - z[r0, c0]) * (1.0 - tc) + (z[r1, c1] - z[r0, c1]) * tc
-    if c1 == c0:
-        dhdu = 0.0
-    if r1 == r0:
-        dhdv = 0.0
-    return dhdu, dhdv
-
-
-@njit(cache=True)
 def _nearest_tie(z, u, v, tie):
     rows, cols = z.shape
     ca = min(max(int(math.floor(u + 0.5 - tie)), 0), cols - 1)
@@ -190,22 +157,48 @@ def air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs, step_px, tie_p
 
 
 @njit(cache=True)
-def ground_terrain_ok(height, void, use_void, uu, vv, jac, ny, nx, dirs, res, step_px,
+def _sample(height, void, u, v):
+    """Bilinear height, its gradient (dh/du, dh/dv) and whether the support holds a void, at once."""
+    rows, cols = height.shape
+    uc = min(max(u, 0.0), cols - 1.0)
+    vc = min(max(v, 0.0), rows - 1.0)
+    c0 = min(int(math.floor(uc)), max(cols - 2, 0))
+    r0 = min(int(math.floor(vc)), max(rows - 2, 0))
+    c1 = min(c0 + 1, cols - 1)
+    r1 = min(r0 + 1, rows - 1)
+    tc = uc - c0
+    tr = vc - r0
+    z00 = height[r0, c0]
+    z01 = height[r0, c1]
+    z10 = height[r1, c0]
+    z11 = height[r1, c1]
+    h = (z00 * (1.0 - tc) + z01 * tc) * (1.0 - tr) + (z10 * (1.0 - tc) + z11 * tc) * tr
+    gu = 0.0 if c1 == c0 else (z01 - z00) * (1.0 - tr) + (z11 - z10) * tr
+    gv = 0.0 if r1 == r0 else (z10 - z00) * (1.0 - tc) + (z11 - z01) * tc
+    vd = void[r0, c0] or void[r0, c1] or void[r1, c0] or void[r1, c1]
+    return h, gu, gv, vd
+
+
+@njit(cache=True)
+def ground_terrain_ok(height, void, use_void, uu, vv, jac, ny, nx, dirs, opp, res, step_px,
                       tan_min, tan_max, tan_cross, ok):
     """``ok[cell, d]``: the rover meets grades within [.., tan_max] between samples, eq. 4 between
     the end points within [tan_min, tan_max], cross slope at most ``tan_cross`` and (``use_void``)
-    no filled void. ``jac``: (ny*nx, 4) du/dx, du/dy, dv/dx, dv/dy per cell (pixels per metre)."""
+    no filled void. ``jac``: (ny*nx, 4) du/dx, du/dy, dv/dx, dv/dy per cell (pixels per metre);
+    an edge uses the mean of its end cells' (so i→j and j→i agree, and each edge is computed once)."""
     n_dirs = dirs.shape[0]
+    ok[:, :] = False
     for cell in range(ny * nx):
         r = cell // nx
         c = cell - r * nx
         for d in range(n_dirs):
             dr = dirs[d, 0]
             dc = dirs[d, 1]
+            if not (dr > 0 or (dr == 0 and dc > 0)):
+                continue  # the reverse edge is filled from its other end
             r2 = r + dr
             c2 = c + dc
             if r2 < 0 or r2 >= ny or c2 < 0 or c2 >= nx:
-                ok[cell, d] = False
                 continue
             cell2 = r2 * nx + c2
             planar = res * math.sqrt(dr * dr + dc * dc)
@@ -216,30 +209,30 @@ def ground_terrain_ok(height, void, use_void, uu, vv, jac, ny, nx, dirs, res, st
             ns = _n_samples(du, dv, step_px)
             ds = planar / (ns - 1.0)
             # unit normal to the edge in local metres (x east, y north; rows run south)
-            ex = dc * res / planar
-            ey = -dr * res / planar
-            nxm = -ey
-            nym = ex
+            nxm = dr * res / planar
+            nym = dc * res / planar
+            j0 = 0.5 * (jac[cell, 0] + jac[cell2, 0])
+            j1 = 0.5 * (jac[cell, 1] + jac[cell2, 1])
+            j2 = 0.5 * (jac[cell, 2] + jac[cell2, 2])
+            j3 = 0.5 * (jac[cell, 3] + jac[cell2, 3])
             good = True
             h_prev = 0.0
             h_first = 0.0
+            lim = tan_max * ds + 1e-9
             for k in range(ns):
                 s = k / (ns - 1.0)
-                u = u0 + du * s
-                v = v0 + dv * s
-                h = _bilinear(height, u, v)
+                h, gu, gv, vd = _sample(height, void, u0 + du * s, v0 + dv * s)
                 if k == 0:
                     h_first = h
-                elif abs(h - h_prev) > tan_max * ds + 1e-9:
+                elif abs(h - h_prev) > lim:
                     good = False
                     break
                 h_prev = h
-                if use_void and _touches(void, u, v):
+                if use_void and vd:
                     good = False
                     break
-                gu, gv = _bilinear_grad(height, u, v)
-                gx = gu * jac[cell, 0] + gv * jac[cell, 2]
-                gy = gu * jac[cell, 1] + gv * jac[cell, 3]
+                gx = gu * j0 + gv * j2
+                gy = gu * j1 + gv * j3
                 if abs(gx * nxm + gy * nym) > tan_cross + 1e-9:
                     good = False
                     break
@@ -247,6 +240,7 @@ def ground_terrain_ok(height, void, use_void, uu, vv, jac, ny, nx, dirs, res, st
                 g4 = abs(h_prev - h_first) / planar
                 good = g4 >= tan_min - 1e-9 and g4 <= tan_max + 1e-9
             ok[cell, d] = good
+            ok[cell2, opp[d]] = good
 
 
 @njit(cache=True)

@@ -1,7 +1,8 @@
 """The planning problem: the graph, its costs, the start, the goal and the obstacles.
 
 Every terrain check is made on the **source raster** (:mod:`gdgaco_mav.geo.source`), not on the
-resampled grid: each edge is sampled every quarter source pixel between its cell centres.
+resampled grid: each edge is sampled between its cell centres every quarter source pixel (clearance)
+or half pixel (a rover's grade and cross slope).
 
 Ground (``profile.vehicle.kind == "ground"``): one node per terrain cell, 8-connected, at the
 bilinear source height of the cell centre. An edge i→j has the surface length of eq. 3/16/24
@@ -43,7 +44,7 @@ from gdgaco_mav.config import PlannerParams, VehicleProfile
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.geo.slope import ground_leg
-from gdgaco_mav.geo.source import NEAREST_TIE_PX, SAMPLE_STEP_PX, bilinear, surface_of, upper
+from gdgaco_mav.geo.source import GROUND_STEP_PX, NEAREST_TIE_PX, SAMPLE_STEP_PX, bilinear, surface_of, upper
 from gdgaco_mav.geo.terrain import Terrain, implausible
 from gdgaco_mav.plan import _build_kernels as bk
 from gdgaco_mav.plan import _graph_kernels as gk
@@ -307,7 +308,7 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
                           float(profile.air.min_agl_m), terrain_ok)
     else:
         bk.ground_terrain_ok(surf.raster.heights_m, surf.raster.void_mask, veh.void_policy == "unknown", uu, vv,
-                             surf.grid_jacobian(terrain), ny, nx, dirs_c, res, SAMPLE_STEP_PX,
+                             surf.grid_jacobian(terrain), ny, nx, dirs_c, _opposites(dirs), res, GROUND_STEP_PX,
                              math.tan(math.radians(veh.min_slope_deg)), _tan(veh.max_slope_deg),
                              _tan(veh.max_cross_slope_deg), terrain_ok)
     if occupancy is not None:
