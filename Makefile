@@ -12,6 +12,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -c constraints.txt -e '.[test]'
+	$(BIN)/python -m gdgaco_mav.plan.warmup  # compile the numba kernels into their on-disk cache
 	touch $(STAMP)
 
 # The main job: the companion daemon flies a copter against the fake autopilot with a crossing
