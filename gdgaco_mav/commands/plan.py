@@ -353,6 +353,9 @@ def plot_plan(out, *, terrain, problem, result, route, profile, obstacles, start
         ax.imshow(np.where(blocked, 1.0, np.nan), cmap=ListedColormap(["red"]), extent=extent, origin="upper",
                   alpha=0.55, interpolation="nearest", vmin=0, vmax=1)
         handles.append(Patch(color="red", alpha=0.55, label=f"non-traversable ({blocked.mean():.1%})"))
+    from gdgaco_mav.commands.plotting import draw_voids
+
+    handles += draw_voids(ax, terrain)
     handles += _draw_obstacles(ax, obstacles, route)
     path = np.asarray(result.xyz_m)
     ax.plot(path[:, 0], path[:, 1], color="orange", linewidth=1.0, alpha=0.9)
@@ -381,13 +384,16 @@ def plot_plan(out, *, terrain, problem, result, route, profile, obstacles, start
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
     if axp is not None:
+        from gdgaco_mav.geo.source import surface_of
+
+        source = surface_of(terrain)
         dist, ground, alt = [], [], []
         d0 = 0.0
         for a, b in zip(wp[:-1], wp[1:]):
             h = math.hypot(b[0] - a[0], b[1] - a[1])
             s = np.linspace(0.0, 1.0, max(2, int(h / (0.5 * terrain.resolution_m)) + 1))
             dist.append(d0 + h * s)
-            ground.append(terrain.height_at(a[0] + (b[0] - a[0]) * s, a[1] + (b[1] - a[1]) * s))
+            ground.append(source.height_at(a[0] + (b[0] - a[0]) * s, a[1] + (b[1] - a[1]) * s))
             alt.append(a[2] + (b[2] - a[2]) * s)
             d0 += h
         dist, ground, alt = (np.concatenate(v) for v in (dist, ground, alt))
@@ -402,6 +408,8 @@ def plot_plan(out, *, terrain, problem, result, route, profile, obstacles, start
         axp.set_ylabel("altitude (m AMSL)")
         axp.set_ylim(bottom=floor)
         axp.legend(loc="upper right", fontsize=7)
-        axp.set_title(f"elevation profile: least clearance {route.min_agl_m:.1f} m AGL", fontsize=9)
+        axp.set_title(f"elevation profile (source raster): least clearance {route.min_agl_m:.1f} m above the source"
+                      f"{f', {route.void_length_m:.0f} m over filled voids' if route.void_length_m > 0 else ''}",
+                      fontsize=9)
     fig.tight_layout()
     return save_figure_atomic(fig, out)

@@ -70,13 +70,8 @@ def plot_terrain(terrain: Any, blocked: np.ndarray | None, out: str | os.PathLik
         ax.imshow(np.where(blocked, 1.0, np.nan), cmap=ListedColormap(["red"]), extent=extent,
                   origin="upper", alpha=0.6, interpolation="nearest", vmin=0, vmax=1)
         handles.append(Patch(color="red", alpha=0.6, label=f"{blocked_label} ({blocked.mean():.1%})"))
-    vm = getattr(terrain, "void_mask", None)
-    if show_voids and vm is not None and vm.any():
-        ny, nx = vm.shape
-        xc = x0 + (np.arange(nx) + 0.5) * terrain.resolution_m  # contour at cell centres
-        yc = y1 - (np.arange(ny) + 0.5) * terrain.resolution_m
-        ax.contour(xc, yc, vm.astype(float), levels=[0.5], colors="cyan", linewidths=0.8)
-        handles.append(Patch(facecolor="none", edgecolor="cyan", label=f"filled voids ({int(vm.sum())} cells)"))
+    if show_voids:
+        handles += draw_voids(ax, terrain)
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize=8)
     fig.colorbar(im, ax=ax, label="elevation (m AMSL)", shrink=0.85)
@@ -86,3 +81,22 @@ def plot_terrain(terrain: Any, blocked: np.ndarray | None, out: str | os.PathLik
     ax.set_aspect("equal")
     fig.tight_layout()
     return save_figure_atomic(fig, out)
+
+
+def draw_voids(ax, terrain) -> list:
+    """Outline the filled DEM voids (cyan) of ``terrain``'s grid; the legend handle, if any."""
+    import numpy as np
+    from matplotlib.patches import Patch
+
+    vm = getattr(terrain, "void_mask", None)
+    if vm is None or not vm.any():
+        return []
+    x0, _, _, y1 = terrain.bounds_local
+    ny, nx = vm.shape
+    xc = x0 + (np.arange(nx) + 0.5) * terrain.resolution_m  # contour at cell centres
+    yc = y1 - (np.arange(ny) + 0.5) * terrain.resolution_m
+    if min(ny, nx) >= 2:
+        ax.contour(xc, yc, vm.astype(float), levels=[0.5], colors="cyan", linewidths=0.8)
+    rr, cc = np.nonzero(vm)
+    ax.plot(xc[cc], yc[rr], "s", markersize=1.5, color="cyan", linestyle="")  # single cells show too
+    return [Patch(facecolor="none", edgecolor="cyan", label=f"filled voids ({int(vm.sum())} cells)")]
