@@ -73,7 +73,9 @@ _WARP_MEM_MB = 32
 MAX_CELLS = 60_000_000
 _WGS84 = pyproj.CRS.from_epsg(4326)
 #: what rasterio/GDAL raise on unreadable files (CPLE_* errors are not RasterioError subclasses)
-_GDAL_ERRORS: tuple[type[BaseException], ...] = (rasterio.errors.RasterioError, RasterioCPLError)
+#: what rasterio raises for a file it cannot read (a damaged header may also hold a CRS string
+#: that is not UTF-8: UnicodeDecodeError from rasterio's read_crs, found by make fuzz)
+_GDAL_ERRORS: tuple[type[BaseException], ...] = (rasterio.errors.RasterioError, RasterioCPLError, UnicodeError)
 _GEOD = pyproj.Geod(ellps="WGS84")
 
 PathLike = str | os.PathLike[str]

@@ -372,7 +372,7 @@ class MissionTransferClient:
         patience_s = (self.retries + 1) * (self.item_timeout_s if item_step else self.timeout_s)
         stalled = self._tries > self.retries and now_s - self._progress_s >= patience_s - 1e-9
         if stalled or now_s >= self.give_up_s:
-            why = (f"no answer after {self.retries} retries" if stalled else
+            why = (f"no progress after {self.retries} retries" if stalled else
                    f"not done within the transfer's deadline of {self.give_up_s - self._started_s:.1f} s")
             if self._ignored_error is not None:  # it was not stale after all
                 self._finish(self._ignored_error, f"and {why} ({self.step.value})")

@@ -213,3 +213,12 @@ def test_fuzz_seeds_are_valid_files(name):
     """The starting points of mutation are accepted whole (else the fuzzers test only errors)."""
     for data in formats.seeds(name):
         assert formats.run_case(name, data) is True
+
+
+REGRESSIONS = sorted((formats.REPO / "tests" / "fuzz" / "regressions").glob("*.bin"))
+
+
+@pytest.mark.parametrize("path", REGRESSIONS, ids=[p.stem for p in REGRESSIONS])
+def test_fuzz_regressions(path):
+    """Inputs the long runs found (``<target>-<what>.bin``), kept so they stay fixed."""
+    formats.run_case(path.stem.split("-", 1)[0], path.read_bytes())
