@@ -7,7 +7,7 @@ Two kinds of file live in ``config/``:
 * ``config/vehicles/<name>.toml``: a vehicle profile (:class:`VehicleProfile`).
 
 The repository's ``config/`` folder is the one source of these files: the build maps it into the
-package as ``gdgaco_mav.defaults`` (``setup.py``), so a wheel ships it and an editable install
+top-level package ``gdgaco_mav_config`` (``setup.py``), so a wheel ships it and an editable install
 reads the folder itself; both are read through :mod:`importlib.resources`
 (:func:`shipped_dir`). ``GDGACO_CONFIG_DIR`` points the loader at another folder instead.
 
@@ -35,12 +35,15 @@ from gdgaco_mav.errors import ConfigError
 from gdgaco_mav.fileio import read_text
 
 #: The package that holds the shipped configuration (the repository's ``config/``, see setup.py).
-DEFAULTS_PACKAGE = "gdgaco_mav.defaults"
+DEFAULTS_PACKAGE = "gdgaco_mav_config"
 
 
 def shipped_dir() -> Path:
     """The folder of the shipped configuration: ``GDGACO_CONFIG_DIR`` when set, else the
-    ``gdgaco_mav.defaults`` package data (a wheel's copy or, editable, the repository's ``config/``)."""
+    ``gdgaco_mav_config`` package data (a wheel's copy or, editable, the repository's ``config/``).
+
+    A sibling of the ``gdgaco_mav`` package in both layouts (repository root, site-packages), so a
+    scenario's ``../../gdgaco_mav/data/...`` terrain path resolves in both."""
     env = os.environ.get("GDGACO_CONFIG_DIR")
     if env:
         return Path(env)

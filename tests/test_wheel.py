@@ -74,12 +74,15 @@ def test_wheel__ships_config_profiles_scenarios_and_terrain_outside_the_reposito
     out = _run([str(bin_dir / "python"), "-c",
                 "import gdgaco_mav, gdgaco_mav.config as c; print(gdgaco_mav.__file__); print(c.shipped_dir()); "
                 "print(c.vehicle_names()); print(c.scenario_names()); print(c.load_config().traffic.max_altitude_m); "
-                "print(c.load_vehicle('copter').source)"], cwd=scratch, env=env).stdout.splitlines()
-    pkg, cfg_dir, vehicles, scenarios, max_alt, copter = out
+                "print(c.load_vehicle('copter').source); from gdgaco_mav.sim.scenario import load_scenario; "
+                "sc = load_scenario(c.shipped_scenario('taunus_copter_traffic')); "
+                "print(all(p.is_file() for p in sc.terrain_files))"], cwd=scratch, env=env).stdout.splitlines()
+    pkg, cfg_dir, vehicles, scenarios, max_alt, copter, scenario_terrain_found = out
     assert Path(pkg).is_relative_to(site) and Path(cfg_dir).is_relative_to(site), out
     assert not Path(pkg).is_relative_to(REPO) and Path(copter).is_relative_to(site)
     assert "copter" in vehicles and "ugv" in vehicles and "taunus_copter_traffic" in scenarios
     assert float(max_alt) > 0
+    assert scenario_terrain_found == "True"  # its ../../gdgaco_mav/data path holds in site-packages too
     assert (site / "gdgaco_mav" / "data" / "taunus_srtm3_N50E008_crop.tif").is_file()
 
 
