@@ -12,7 +12,11 @@
   ``[min_slope_deg, max_slope_deg]`` are "surpassing" (traversable, True); outside it they are
   "searching" (treated as obstacles, False). The paper writes the surpassing band with strict
   inequalities and the searching set as θ ∉ [z, z̄]; we read both edges as traversable (closed band)
-  so a flat cell (0°) is traversable with ``min_slope_deg = 0``.
+  so a flat cell (0°) is traversable with ``min_slope_deg = 0``. The planner no longer uses this
+  cell mask (it judges each edge as the rover meets it, :func:`ground_leg`); the ``terrain``
+  command's summary and picture still do.
+* :func:`ground_leg` is what a rover meets on a straight leg over the **source raster**: the grade
+  between samples, eq. 4 end to end, the cross slope, voids (:class:`GroundLeg`).
 """
 
 from __future__ import annotations
@@ -113,9 +117,9 @@ class GroundLeg:
 
 def ground_leg(surface, p_xy, q_xy, *, step_m: float | None = None) -> GroundLeg:
     """Sample the straight leg p→q on ``surface`` (a :class:`~gdgaco_mav.geo.source.SourceSurface`)
-    every half source pixel
-    (:meth:`~gdgaco_mav.geo.source.SourceSurface.n_samples`, as the planner does): grade between samples, eq. 4 end to end,
-    cross slope from the bilinear surface's gradient, voids. The planner's ground kernel
+    every half source pixel, as the planner does (``step_m``: every ``step_m`` metres instead):
+    grade between samples, eq. 4 end to end, cross slope from the bilinear surface's gradient
+    (Jacobian: mean of the two ends'), voids. The planner's ground kernel
     (``plan._build_kernels.ground_terrain_ok``) computes the same for each graph edge."""
     from gdgaco_mav.geo.source import bilinear, bilinear_grad, touches
 
