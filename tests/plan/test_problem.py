@@ -328,3 +328,34 @@ def test_unusable_start__error_gives_the_measured_slope_and_the_nearest_usable_c
     assert plan(p).reason == "start_not_traversable"
     why = describe_unusable(p, "start")
     assert "grade of 45.0 deg (band 0-15)" in why and "nearest usable cell (2, 3)" in why and "30 m away" in why
+
+
+def test_voids__copter_keeps_extra_clearance_rover_treats_them_as_unknown(tmp_path, copter, ugv):
+    from affine import Affine
+
+    from gdgaco_mav.geo import load_terrain
+    from gdgaco_mav.plan.waypoints import path_to_waypoints
+    from tests.geo._synthetic import write_geotiff
+
+    z = np.full((60, 80), 300.0, dtype=np.float32)
+    z[20:40, 30:50] = -32767  # a filled void block in the middle of flat ground
+    step = 1 / 1200
+    path = write_geotiff(tmp_path / "void.tif", z, crs="EPSG:4326", transform=Affine(step, 0, 8.0, 0, -step, 46.1),
+                         nodata=-32767)
+    t = load_terrain([path])
+    ny, nx = t.shape
+    row = ny // 2
+    s, g = (tuple(float(v) for v in t.cell_center_xy(row, 1)), tuple(float(v) for v in t.cell_center_xy(row, nx - 2)))
+    pc = build_problem(t, copter, s, g)
+    mid = pc.node_of(row, nx // 2, 0)
+    edge = pc.node_of(row, 1, 0)
+    assert pc.node_z_m[mid] - pc.node_z_m[edge] == pytest.approx(copter.air.void_extra_clearance_m, abs=0.01)
+    rc = plan(pc, planner="astar")
+    route = path_to_waypoints(rc.xyz_m, terrain=t, profile=copter, start_xy=s, goal_xy=g)
+    assert route.void_length_m > 500.0 and route.safe  # flown over, higher
+    pu = build_problem(t, ugv, s, g)
+    assert not pu.traversable[pu.node_of(row, nx // 2)]
+    ru = plan(pu, planner="astar")
+    assert ru.ok
+    ur = path_to_waypoints(ru.xyz_m, terrain=t, profile=ugv, start_xy=s, goal_xy=g)
+    assert ur.void_length_m == 0.0 and ur.length_m > 1.05 * math.dist(s, g)  # driven round it
