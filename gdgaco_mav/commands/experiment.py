@@ -37,6 +37,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--dask", metavar="ADDRESS|local",
                    help="run the tasks on Dask: a scheduler address (tcp://host:8786) or 'local' (a LocalCluster "
                         "of --jobs processes)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the records of a stopped experiment (DIR/results.partial.jsonl) and run only the rest")
     p.add_argument("--no-figures", action="store_true", help="write results.json and summary.md only")
     p.add_argument("--render-only", action="store_true",
                    help="run nothing: rewrite summary.md and figures/ from DIR/results.json (or, when an "
@@ -92,12 +94,24 @@ def run(args: argparse.Namespace) -> int:
                 "tasks": len(tasks)}
         out.mkdir(parents=True, exist_ok=True)
         partial = out / PARTIAL
+        done: dict[tuple, dict] = {}
+        if args.resume and partial.is_file():
+            _meta, old = _read_results(out, partial_only=True)
+            done = {_key(r): r for r in old}
+        todo = [t for t in tasks if _key(t) not in done]
         with open(partial, "w", encoding="utf-8") as fh:  # every record as it comes: a stopped run keeps them
             fh.write(json.dumps({"meta": meta}) + "\n")
+            for r in done.values():
+                fh.write(json.dumps(r) + "\n")
+            fh.flush()
             t0 = time.perf_counter()
-            records = _execute(bundle, tasks, args, execute, fh)
+            fresh = _execute(bundle, todo, args, execute, fh)
             wall = time.perf_counter() - t0
+        by_key = {**done, **{_key(r): r for r in fresh}}
+        records = [by_key[_key(t)] for t in tasks if _key(t) in by_key]
         meta["wall_time_s"] = round(wall, 1)
+        if done:
+            meta["resumed_records"] = len(done)
         atomic_write_text(out / "results.json", json.dumps({"meta": meta, "records": records}, indent=1) + "\n",
                           error=GdgacoError, what="results.json")
         partial.unlink()
@@ -122,12 +136,19 @@ def run(args: argparse.Namespace) -> int:
 PARTIAL = "results.partial.jsonl"
 
 
-def _read_results(out: Path) -> tuple[dict, list[dict]]:
+def _key(x) -> tuple:
+    """The identity of a task or of its record."""
+    if isinstance(x, dict):
+        return (x["scenario"], x["algorithm"], x["seed"], tuple(sorted(x["params"].items())))
+    return (x.scenario, x.algorithm, x.seed, tuple(sorted(dict(x.params).items())))
+
+
+def _read_results(out: Path, partial_only: bool = False) -> tuple[dict, list[dict]]:
     from gdgaco_mav.errors import UsageError
 
     full, partial = out / "results.json", out / PARTIAL
     try:
-        if full.is_file():
+        if full.is_file() and not partial_only:
             data = json.loads(full.read_text(encoding="utf-8"))
             return data["meta"], data["records"]
         lines = [json.loads(ln) for ln in partial.read_text(encoding="utf-8").splitlines() if ln.strip()]

@@ -41,7 +41,7 @@ def _hillshade(ax, terrain) -> None:
     ls = LightSource(azdeg=315, altdeg=45)
     ax.imshow(ls.hillshade(z, vert_exag=2.0, dx=terrain.resolution_m, dy=terrain.resolution_m), cmap="gray",
               extent=(x0, x1, y0, y1), origin="upper", alpha=0.9)
-    ax.imshow(np.ma.masked_less(z, -1e9), cmap="terrain", extent=(x0, x1, y0, y1), origin="upper", alpha=0.35)
+    ax.imshow(z, cmap="gist_earth", extent=(x0, x1, y0, y1), origin="upper", alpha=0.25)
 
 
 def _static(ax, world) -> None:
@@ -53,11 +53,13 @@ def _static(ax, world) -> None:
 
 
 def _blocked(ax, world) -> None:
-    from gdgaco_mav.geo.slope import traversable_mask
+    """The cells the planner may not enter (its own traversability, static obstacles included)."""
+    from gdgaco_mav.plan import build_problem
 
     t = world.terrain
     x0, y0, x1, y1 = t.bounds_local
-    m = ~traversable_mask(t, world.profile.vehicle)
+    pb = build_problem(t, world.profile, world.start_xy, world.goal_xy, obstacles=tuple(world.static_obstacles))
+    m = ~pb.traversable.reshape(t.shape[0], t.shape[1], pb.n_layers).all(axis=2)
     ax.imshow(np.ma.masked_where(~m, m), cmap="Reds", vmin=0, vmax=1.5, extent=(x0, x1, y0, y1), origin="upper",
               alpha=0.5)
 
@@ -74,11 +76,17 @@ def fig9_paths(records: list[dict], bundle: Bundle, out: Path) -> list[Path]:
         _hillshade(ax, terrain)
         _blocked(ax, world)
         _static(ax, world)
-        for r in runs:
+        order = {a: i for i, a in enumerate(ALGORITHMS)}
+        for r in sorted(runs, key=lambda r: order.get(r["algorithm"], 99)):
             p = np.asarray(r["track"]["xyz_m"])
-            if len(p):
-                ax.plot(p[:, 0], p[:, 1], color=COLORS.get(r["algorithm"], None), lw=1.4,
-                        label=f"{r['algorithm']} ({r['length_m'] / 1e3:.2f} km, {r['turns']} turns)")
+            if len(p) and r["reached_goal"]:
+                ref = r["algorithm"] == "astar"
+                ax.plot(p[:, 0], p[:, 1], color=COLORS.get(r["algorithm"], None), lw=1.0 if ref else 1.6,
+                        ls="--" if ref else "-",
+                        label=f"{r['algorithm']} ({r['length_m'] / 1e3:.3f} km flown, plan {r['turns']} turns)")
+            else:
+                ax.plot([], [], color=COLORS.get(r["algorithm"], None), lw=1.4, ls=":",
+                        label=f"{r['algorithm']}: {r['status']}")
         for k, v in runs[0]["track"]["obstacles_xy_m"].items():
             v = np.asarray(v)
             if len(v) > 1:
@@ -112,30 +120,32 @@ def fig10_avoidance(records: list[dict], bundle: Bundle, out: Path, algorithm: s
         ts = np.asarray(tr["times_s"])
         n = min(len(p), len(ts))
         p, ts = p[:n], ts[:n]
-        # snapshots around the closest approach to any moving obstacle
+        # snapshots around the closest approach to any moving obstacle, one window for all
         d_min = np.full(n, np.inf)
         for o in world.moving_obstacles:
             q = np.array([o.position_at(t)[:2] for t in ts])
             d_min = np.minimum(d_min, np.hypot(*(p[:, :2] - q).T) - o.radius_m)
         k0 = int(np.argmin(d_min))
-        span = max(1, n // 12)
-        picks = sorted({max(0, k0 - 2 * span), max(0, k0 - span), k0, min(n - 1, k0 + span)})
+        half = 400.0 if terrain.resolution_m > 20 else 60.0
+        dt = half / (2.0 * world.profile.vehicle.cruise_speed_m_s)
+        picks = sorted({int(np.argmin(np.abs(ts - (ts[k0] + f * dt)))) for f in (-2.0, -1.0, 0.0, 1.0)})
         fig, axes = plt.subplots(1, len(picks), figsize=(4 * len(picks), 4.2))
         axes = np.atleast_1d(axes)
-        half = max(8 * terrain.resolution_m, 400.0 if terrain.resolution_m > 20 else 60.0)
+        cx, cy = p[k0, 0], p[k0, 1]
         for ax, k in zip(axes, picks):
             _hillshade(ax, terrain)
             _blocked(ax, world)
             _static(ax, world)
+            ax.plot(p[:, 0], p[:, 1], color="tab:red", lw=1, alpha=0.3)
             ax.plot(p[: k + 1, 0], p[: k + 1, 1], color="tab:red", lw=2)
+            ax.plot(p[k, 0], p[k, 1], "o", color="tab:red", ms=6)
             for rp in tr["replan_xy_m"]:
                 ax.plot(rp[0], rp[1], "y^", ms=7)
             for o in world.moving_obstacles:
                 x, y, _ = o.position_at(ts[k])
-                ax.add_patch(Circle((x, y), o.radius_m, color="cyan", alpha=0.7))
-                ax.annotate("", xy=(x + 30 * o.vx_m_s * 10, y + 30 * o.vy_m_s * 10), xytext=(x, y),
+                ax.add_patch(Circle((x, y), max(o.radius_m, half / 60), color="cyan", alpha=0.8))
+                ax.annotate("", xy=(x + o.vx_m_s * dt, y + o.vy_m_s * dt), xytext=(x, y),
                             arrowprops=dict(arrowstyle="->", color="cyan"))
-            cx, cy = p[k, 0], p[k, 1]
             ax.set_xlim(cx - half, cx + half)
             ax.set_ylim(cy - half, cy + half)
             ax.set_title(f"t = {ts[k]:.0f} s, gap {d_min[k]:.1f} m", fontsize=9)

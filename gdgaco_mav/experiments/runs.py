@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gdgaco_mav.config import PlannerParams
+from gdgaco_mav.config import PlannerParams, VehicleProfile
 from gdgaco_mav.geo.terrain import Terrain
 from gdgaco_mav.plan import PlanResult, build_problem, path_cost, plan
 from gdgaco_mav.plan.termination import Termination
@@ -64,6 +64,17 @@ class Task:
     keep_track: bool = False
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class LoadedScenario(Scenario):
+    """A scenario with its vehicle profile read once (by :meth:`Bundle.load`), so that a worker
+    never reads configuration files in the middle of a long experiment."""
+
+    profile: VehicleProfile | None = None
+
+    def load_profile(self) -> VehicleProfile:
+        return self.profile if self.profile is not None else Scenario.load_profile(self)
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Bundle:
     """What every worker needs once: each scenario with its loaded terrain (shipped to Dask
@@ -76,7 +87,9 @@ class Bundle:
         out: dict[str, tuple[Scenario, Terrain]] = {}
         for p in paths:
             sc = load_scenario(p)
-            out[sc.name] = (sc, sc.load_terrain())
+            loaded = LoadedScenario(**{f.name: getattr(sc, f.name) for f in dataclasses.fields(sc)},
+                                    profile=sc.load_profile())
+            out[sc.name] = (loaded, sc.load_terrain())
         return cls(out)
 
 

@@ -166,3 +166,19 @@ def test_crops_equal_their_source_windows(shared_data, repo_root):
         assert np.array_equal(a.read(1), np.where(s - t > 3.0, s, t).astype(np.float32))
         assert a.transform == dsm.window_transform(win) and a.crs == dsm.crs
     assert math.isfinite(float(np.nanmax(t)))
+
+
+@pytest.mark.slow
+def test_a_stopped_experiment_resumes_with_the_records_it_kept(tmp_path):
+    full, part = tmp_path / "full", tmp_path / "part"
+    args = ["experiment", "--scenario", "paper-3", "--runs", "1", "--algorithms", "gdgaco,astar", "--quiet",
+            "--no-figures"]
+    assert main(args + ["--out", str(full)]) == 0
+    data = json.loads((full / "results.json").read_text())
+    part.mkdir()
+    with open(part / "results.partial.jsonl", "w") as fh:  # as if stopped after the first run
+        fh.write(json.dumps({"meta": data["meta"]}) + "\n" + json.dumps(data["records"][0]) + "\n")
+    assert main(args + ["--out", str(part), "--resume"]) == 0
+    again = json.loads((part / "results.json").read_text())
+    assert again["meta"]["resumed_records"] == 1 and not (part / "results.partial.jsonl").exists()
+    assert deterministic_view(again["records"]) == deterministic_view(data["records"])
