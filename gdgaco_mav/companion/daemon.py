@@ -341,7 +341,7 @@ class Daemon:
             self.counters.stale_answers += 1
             return None
         self._request = None
-        if now_s - req.t_s > self.p.avoidance.max_plan_age_s:
+        if req.kind != "initial" and now_s - req.t_s > self.p.avoidance.max_plan_age_s:
             self.counters.stale_answers += 1
             log.warning("t=%.1f s: plan %d from t=%.1f s is %.1f s old (> %.1f s): dropped", now_s, req.id, req.t_s,
                         now_s - req.t_s, self.p.avoidance.max_plan_age_s)
@@ -360,7 +360,8 @@ class Daemon:
         answer = self.worker.poll()
         if answer is not None:
             answer = self._take(answer, now_s)
-        elif self._request is not None and now_s - self._request.t_s > self.p.avoidance.max_plan_age_s:
+        elif (self._request is not None and self._request.kind != "initial"  # on the ground: no hurry
+              and now_s - self._request.t_s > self.p.avoidance.max_plan_age_s):
             log.warning("t=%.1f s: plan %d still running after %.1f s: cancelled", now_s, self._request.id,
                         now_s - self._request.t_s)
             self.worker.cancel()

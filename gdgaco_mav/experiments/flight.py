@@ -42,7 +42,7 @@ from gdgaco_mav.plan.validity import ValidityChecker
 from gdgaco_mav.sim.scenario import ScenarioWorld
 from gdgaco_mav.sim.vehicle import SimVehicle, Waypoint
 from gdgaco_mav.world.obstacles import MovingObstacle
-from gdgaco_mav.world.threat import ThreatLevel, protected
+from gdgaco_mav.world.threat import ThreatLevel, protected_tracks
 
 log = logging.getLogger(__name__)
 
@@ -172,7 +172,7 @@ class _Feed:
             for o in self.world.moving_obstacles:
                 self.table.ingest(self._report(o, self.next_s, frame, icao_address=self.icao[o.id]), self.next_s)
             self.next_s += self.period_s
-        return protected(self.table.obstacles(t), self.world.scenario.threat)
+        return protected_tracks(self.table.tracks(t), self.world.scenario.threat)
 
 
 def fly(world: ScenarioWorld, *, planner: str | None = None, seed: int | None = None, run: int = 0,

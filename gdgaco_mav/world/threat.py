@@ -134,6 +134,28 @@ def obstacle_speed_for_cid(v_o: np.ndarray, v_v: np.ndarray, *, column: bool, mo
     return float(np.linalg.norm(v))
 
 
+#: ADSB_EMITTER_TYPE of surface traffic: EMERGENCY_SURFACE, SERVICE_SURFACE, POINT_OBSTACLE
+SURFACE_EMITTERS = frozenset({17, 18, 19})
+
+
+def protected_tracks(tracks, params: ThreatParams) -> list[MovingObstacle]:
+    """Traffic-table tracks (:class:`~gdgaco_mav.world.traffic.Track`) as protected volumes, by
+    ADS-B emitter category: surface traffic (17, 18, 19) a cylinder of ``surface_traffic_radius_m``
+    reaching as far up and down (a car or a walker, not a 100 m volume over a road); airborne or
+    unknown categories the AVD_F_DIST_XY / AVD_F_DIST_Z cylinder; a track without altitude is a
+    column (every height): of the surface radius unless its category says airborne (what the
+    simulation's ground traffic and a surface vehicle without a barometer send)."""
+    out = []
+    for t in tracks:
+        cat = int(getattr(t, "emitter_type", 0))
+        if cat in SURFACE_EMITTERS or (cat == 0 and math.isnan(t.z_m)):
+            r = params.surface_traffic_radius_m
+            out.append(t.to_obstacle(r, 2.0 * r))
+        else:
+            out.append(t.to_obstacle(params.traffic_radius_m, 2.0 * params.traffic_half_height_m))
+    return out
+
+
 def protected(obstacles, params: ThreatParams) -> list[MovingObstacle]:
     """Traffic tracks (which carry no size) as their protected volumes: an airborne track a
     vertical cylinder of ``traffic_radius_m`` × 2 ``traffic_half_height_m`` (ArduPilot's

@@ -123,3 +123,17 @@ def test_assess_all__cuts_the_route_at_now_and_skips_static_obstacles():
     later = assess_all(obs[:1], 20.0, np.array([200.0, 0, 100]), V_VEH, ROUTE, TIMES, params=PARAMS,
                        vehicle_radius_m=0.5, clearance_m=2.0)
     assert later[0].approach.t_s >= 20.0  # only the route still ahead counts
+
+
+def test_protected_tracks__by_emitter_category():
+    from types import SimpleNamespace
+
+    from gdgaco_mav.world.threat import protected_tracks
+
+    def track(cat, z):
+        return SimpleNamespace(emitter_type=cat, z_m=z, to_obstacle=lambda r, h=None: (r, h))
+
+    air, car, unknown_ground, uav_no_alt = protected_tracks(
+        [track(14, 100.0), track(18, 90.0), track(0, math.nan), track(14, math.nan)], PARAMS)
+    assert air == (100.0, 200.0) and car == (5.0, 10.0)
+    assert unknown_ground == (5.0, 10.0) and uav_no_alt == (100.0, 200.0)
