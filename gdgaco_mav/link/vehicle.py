@@ -20,6 +20,9 @@ One place for the commands an operator (or ``--arm-and-start``) sends::
     (retried as above), AUTO; Rover starts the mission on entering AUTO armed, MISSION_START
     is sent as well and a refusal of it is only logged.
 
+  Both wait first for the vehicle's position and home: Rover arms without a GPS fix but then
+  refuses AUTO (real SITL, seconds after boot).
+
 :func:`resume_seq` says which item to make current after an in-flight upload: the first DO item of
 the run just before the first new route waypoint (the DO_CHANGE_SPEED there is executed when the
 vehicle goes through it, so the planned speed is commanded).
@@ -234,6 +237,35 @@ class VehicleControl:
                      self._recent_texts(since))
             self.wait(retry_s)
 
+    def _retry(self, action: Callable[[], None], timeout_s: float, retry_s: float, what: str) -> None:
+        end = self.link.clock() + timeout_s
+        while True:
+            try:
+                action()
+                return
+            except LinkError as exc:
+                if "no COMMAND_ACK" in str(exc) or self.link.clock() + retry_s > end:
+                    raise
+                log.info("%s refused (%s): retrying in %g s", what, exc, retry_s)
+                self.wait(retry_s)
+
+    def wait_position_and_home(self, timeout_s: float) -> None:
+        """Until the vehicle reports a position and a home (its EKF uses GPS): Rover arms without
+        one but refuses AUTO (real SITL, seconds after boot); LinkError after ``timeout_s``."""
+        end = self.link.clock() + timeout_s
+        logged = False
+        while True:
+            s = self.link.telemetry.state
+            if s.has_position and s.has_home:
+                return
+            if self.link.clock() >= end:
+                raise LinkError(f"no position and home from the vehicle within {timeout_s:g} s "
+                                "(GLOBAL_POSITION_INT and HOME_POSITION streams requested?)")
+            if not logged:
+                log.info("waiting for the vehicle's position and home before arming")
+                logged = True
+            self._recv(0.1)
+
     def mission_start(self) -> int:
         return self.command(MAV_CMD_MISSION_START, 0.0, 0.0)
 
@@ -251,6 +283,7 @@ class VehicleControl:
             raise LinkError(f"starting a mission on {autopilot} is not known yet")
         kind = self.kind(is_air=is_air)
         since = len(self.texts)
+        self.wait_position_and_home(tm.arm_timeout_s)
         if autopilot == "px4":
             # PX4 keeps no home item (seq 0 is a copter mission's take-off): that item current, arm
             # (retried while the pre-flight checks refuse), AUTO.MISSION, MISSION_START; a refused
@@ -276,7 +309,8 @@ class VehicleControl:
             start = first_seq if first_seq is not None else (1 if len(items) > 1 else 0)
             client.set_current(start)
             self.arm(timeout_s=tm.arm_timeout_s, retry_s=tm.arm_retry_s)
-            self.set_mode("AUTO", is_air=is_air)
+            # Rover arms before its EKF uses GPS (home already set) and refuses AUTO until it does
+            self._retry(lambda: self.set_mode("AUTO", is_air=is_air), tm.arm_timeout_s, tm.arm_retry_s, "mode AUTO")
             r = self.mission_start()
             if r != MAV_RESULT_ACCEPTED:
                 log.info("MISSION_START answered %s (Rover runs the mission on entering AUTO)",

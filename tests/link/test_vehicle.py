@@ -71,6 +71,10 @@ class ScriptedVehicle:
         self.custom_mode, self.armed = 0, False
         self._beat()
         self.recv(0.0)  # the vehicle's first heartbeat is known before any command
+        self.inbox.append(self._msg(mavlink.MAVLink_global_position_int_message(0, 501200000, 85200000, 127000, 0,
+                                                                                0, 0, 0, 0)))
+        self.inbox.append(self._msg(mavlink.MAVLink_home_position_message(501200000, 85200000, 127000, 0, 0, 0,
+                                                                          [1, 0, 0, 0], 0, 0, 0)))
 
     def _msg(self, m):
         m.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1))
