@@ -221,6 +221,113 @@ def sweep_table(records: list[dict]) -> list[str]:
     return lines + [""]
 
 
+#: §4.5 of the paper: GDGACO shorter than MGA, FA, MACO, GWO by these percentages (scenario 1, 2, 3)
+PAPER_SHORTER_PCT = {1: {"mga": 9.7, "fa": 5.0, "maco": 3.4, "gwo": 5.3},
+                     2: {"mga": 7.0, "fa": 7.9, "maco": 6.3, "gwo": 3.3},
+                     3: {"mga": 9.4, "fa": 7.9, "maco": 4.2, "gwo": 6.1}}
+BASELINES = ("mga", "fa", "maco", "gwo")
+
+
+def _scenario_number(name: str) -> int | None:
+    digits = "".join(ch for ch in name.split("-")[1] if ch.isdigit()) if name.startswith("paper-") else ""
+    return int(digits) if digits else None
+
+
+def _mean(rs: list[dict], key: str) -> float:
+    v = _vals(rs, key)
+    return float(np.mean(v)) if len(v) else math.nan
+
+
+def _std(rs: list[dict], key: str) -> float:
+    v = _vals(rs, key)
+    return float(np.std(v, ddof=1)) if len(v) > 1 else math.nan
+
+
+def _pct(a: float, b: float) -> str:
+    """How much shorter/lower a is than b, in % of b (negative: a is higher)."""
+    return "–" if not (math.isfinite(a) and math.isfinite(b) and b) else f"{(b - a) / b * 100:+.1f}"
+
+
+def claims_tables(records: list[dict], scenarios: list[str]) -> list[str]:
+    """The numbers behind each of the paper's claims (docs/results.md reads them)."""
+    g = group(records)
+    lines = ["### The paper's claims, in numbers", "",
+             "**Length** (§4.5): how much shorter GDGACO's mean length is than each baseline's, in % of the "
+             "baseline's (positive = GDGACO shorter; paper = §4.5's figure). *plan* = the plan at t = 0, "
+             "*flown* = the closed-loop mission (runs that reached the goal).", "",
+             "| scenario | GDGACO | vs | paper | plan | flown | baseline reached goal |", "|---|---|---|---|---|---|---|"]
+    for sc in scenarios:
+        k = _scenario_number(sc)
+        for ref in REFERENCES:
+            ra = g.get((sc, ref))
+            if not ra:
+                continue
+            for b in BASELINES:
+                rb = g.get((sc, b))
+                if not rb:
+                    continue
+                paper = PAPER_SHORTER_PCT.get(k, {}).get(b) if k and not sc.endswith("-varying") else None
+                goal = sum(1 for r in rb if r["reached_goal"])
+                lines.append(f"| {sc} | {ref} | {b} | {'–' if paper is None else f'{paper:+.1f}'} | "
+                             f"{_pct(_mean(ra, 'static_length_m'), _mean(rb, 'static_length_m'))} | "
+                             f"{_pct(_mean(ra, 'length_m'), _mean(rb, 'length_m'))} | {goal}/{len(rb)} |")
+    lines += ["", "**Stability** (std over the runs; GDGACO's std and, per baseline, whether GDGACO's is lower: "
+              "✓ lower, ✗ not lower; plan length / flown length / planning time / energy).", "",
+              "| scenario | GDGACO | std plan length (m) | std flown (m) | std time (s) | std energy (kJ) | "
+              + " | ".join(BASELINES) + " |", "|---|---|---|---|---|---|" + "---|" * len(BASELINES)]
+    keys = ("static_length_m", "length_m", "plan_time_s", "energy_j")
+    for sc in scenarios:
+        for ref in REFERENCES:
+            ra = g.get((sc, ref))
+            if not ra:
+                continue
+            sa = [_std(ra, k) for k in keys]
+            marks = []
+            for b in BASELINES:
+                rb = g.get((sc, b))
+                if not rb:
+                    marks.append("–")
+                    continue
+                sb = [_std(rb, k) for k in keys]
+                marks.append("".join("–" if not (math.isfinite(x) and math.isfinite(y)) else ("✓" if x < y else "✗")
+                                     for x, y in zip(sa, sb)))
+            lines.append(f"| {sc} | {ref} | {sa[0]:.1f} | {sa[1]:.1f} | {sa[2]:.3f} | {sa[3] / 1e3:.2f} | "
+                         + " | ".join(marks) + " |")
+    lines += ["", "**Energy and time**: how much lower GDGACO's mean flown energy and mean planning time are than "
+              "each baseline's, in % of the baseline's (positive = GDGACO lower).", "",
+              "| scenario | GDGACO | " + " | ".join(f"energy vs {b}" for b in BASELINES) + " | "
+              + " | ".join(f"time vs {b}" for b in BASELINES) + " |", "|---|---|" + "---|" * (2 * len(BASELINES))]
+    for sc in scenarios:
+        for ref in REFERENCES:
+            ra = g.get((sc, ref))
+            if not ra:
+                continue
+            e = [_pct(_mean(ra, "energy_j"), _mean(g.get((sc, b), []), "energy_j")) for b in BASELINES]
+            t = [_pct(_mean(ra, "plan_time_s"), _mean(g.get((sc, b), []), "plan_time_s")) for b in BASELINES]
+            lines.append(f"| {sc} | {ref} | " + " | ".join(e) + " | " + " | ".join(t) + " |")
+    pairs = [(s, s + "-varying") for s in scenarios if s + "-varying" in scenarios]
+    if pairs:
+        lines += ["", "**Varying obstacle speed** (Table 6 against Table 5): change of the median from uniform "
+                  "0.5 m/s to 0.5–1.2 m/s, in % (paper: length −0.4/−0.3/−0.7 %, time +0.4/+0.4/+0.3 %, energy "
+                  "+0.5/+0.3/+0.07 %), goals reached and collisions at varying speed.", "",
+                  "| scenario | algorithm | Δ median flown length | Δ median planning time | Δ median energy "
+                  "| goal (varying) | collisions (varying) |", "|---|---|---|---|---|---|---|"]
+        for u, v in pairs:
+            for alg in _order({a for (_s, a) in g}):
+                ru, rv = g.get((u, alg)), g.get((v, alg))
+                if not ru or not rv:
+                    continue
+                cells = []
+                for key in ("length_m", "plan_time_s", "energy_j"):
+                    a, b = _vals(rv, key), _vals(ru, key)
+                    cells.append(f"{(np.median(a) - np.median(b)) / np.median(b) * 100:+.2f} %"
+                                 if len(a) and len(b) and np.median(b) else "–")
+                goal = sum(1 for r in rv if r["reached_goal"])
+                coll = sum(r["collisions"] for r in rv)
+                lines.append(f"| {u} | {alg} | " + " | ".join(cells) + f" | {goal}/{len(rv)} | {coll} |")
+    return lines + [""]
+
+
 def summary_markdown(records: list[dict], *, command: str = "", machine: str = "") -> str:
     scen = list(dict.fromkeys(r["scenario"] for r in records))
     uniform = [s for s in scen if not s.endswith("-varying")]
@@ -239,5 +346,6 @@ def summary_markdown(records: list[dict], *, command: str = "", machine: str = "
     lines += wilcoxon_table(records, scen)
     lines += optimum_table(records, scen)
     lines += convergence_table(records, scen)
+    lines += claims_tables(records, scen)
     lines += sweep_table(records)
     return "\n".join(lines) + "\n"
