@@ -40,6 +40,11 @@ def run(args: argparse.Namespace) -> int:
     from gdgaco_mav.experiments.flight import fly
     from gdgaco_mav.sim.scenario import load_scenario
 
+    if args.plot:  # an output that cannot be written fails now, not after the runs
+        from gdgaco_mav.errors import UsageError
+        from gdgaco_mav.fileio import check_output_path
+
+        check_output_path(args.plot, error=UsageError, what="--plot", suffixes=(".png",))
     sc = load_scenario(args.scenario)
     terrain = sc.load_terrain()
     if terrain.latlon_to_cell(*sc.start_lat_lon, what="[start]") == terrain.latlon_to_cell(*sc.goal_lat_lon,

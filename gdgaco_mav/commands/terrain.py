@@ -46,6 +46,11 @@ def run(args: argparse.Namespace) -> int:
     from gdgaco_mav.geo.slope import traversable_mask
 
     profile = load_vehicle(args.vehicle)  # fail on a bad vehicle before reading any tile
+    if args.plot:  # and on an output name that cannot be written
+        from gdgaco_mav.errors import UsageError
+        from gdgaco_mav.fileio import check_output_path
+
+        check_output_path(args.plot, error=UsageError, what="--plot", suffixes=(".png",))
     terrain = load_terrain(args.files, bounds_wgs84=args.bounds, resolution_m=args.resolution)
     ok = traversable_mask(terrain, profile.vehicle)
     info = summary(terrain, ok)
