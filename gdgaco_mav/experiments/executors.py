@@ -73,6 +73,9 @@ def _dask(bundle: Bundle, tasks: Sequence[Task], address: str, jobs: int) -> Ite
     else:
         client = Client(address)
     try:
+        chatty = logging.getLogger(CHATTY[0]).level
+        if chatty and cluster is not None and address != "inprocess":
+            client.run(quiet_chatty_loggers, chatty)  # our own workers only, not a shared cluster's
         shipped = client.scatter(bundle, broadcast=True)  # once per worker, not per task
         futures = [client.submit(_run_on_dask, shipped, i, t, pure=False) for i, t in enumerate(tasks)]
         for f in dask_completed(futures):
