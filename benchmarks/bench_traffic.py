@@ -65,14 +65,15 @@ def _old_table_class(rev: str):
     return mod
 
 
-def _rate(table, first, stream, times) -> tuple[float, int]:
+def _rate(table, first, stream, times) -> tuple[float, float, int]:
+    """(reports/s wall, reports/s of process CPU time, live tracks after)."""
     for o in first:
         table.ingest(o, 0.0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for o, t in zip(stream, times):
         table.ingest(o, t)
-    dt = time.perf_counter() - t0
-    return len(stream) / dt, len(table.tracks(times[-1]))
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
+    return len(stream) / dt, len(stream) / max(dc, 1e-9), len(table.tracks(times[-1]))
 
 
 def main() -> None:
@@ -87,13 +88,15 @@ def main() -> None:
         first = [decode_adsb(m) for m in first_m]
         stream = [decode_adsb(m) for m in stream_m]
         dec = (len(first) + len(stream)) / (time.perf_counter() - t0)
-        rate, live = _rate(TrafficTable(FRAME), first, stream, times)
-        print(f"tracks {n:6d}: ingest {rate:9.0f} reports/s ({live} live tracks after), decode {dec:9.0f} msgs/s")
+        rate, cpu, live = _rate(TrafficTable(FRAME), first, stream, times)
+        print(f"tracks {n:6d}: ingest {rate:9.0f} reports/s wall, {cpu:9.0f} per CPU-s ({live} live tracks after), "
+              f"decode {dec:9.0f} msgs/s wall")
         if a.before:
             old = _old_table_class(a.before)
             conv = [old.TrafficReport.from_fields(m, source_system=1, source_component=156) for m in first_m + stream_m]
-            rate_old, live_old = _rate(old.TrafficTable(FRAME), conv[:n], conv[n:], times)
-            print(f"tracks {n:6d}: ingest {rate_old:9.0f} reports/s ({live_old} live) at {a.before}")
+            rate_old, cpu_old, live_old = _rate(old.TrafficTable(FRAME), conv[:n], conv[n:], times)
+            print(f"tracks {n:6d}: ingest {rate_old:9.0f} reports/s wall, {cpu_old:9.0f} per CPU-s ({live_old} live) "
+                  f"at {a.before}")
 
 
 if __name__ == "__main__":
