@@ -231,6 +231,7 @@ DEFAULT_STREAMS: dict[int, float] = {
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE: 2.0,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 0.2,  # UTC: the age of Remote ID reports (timestamp after the hour)
 }
 
 
