@@ -46,21 +46,23 @@ def copter(dem, tmp_path_factory) -> Iterator[RealSitl]:
 
 
 @pytest.fixture(scope="module")
-def copter2(dem, tmp_path_factory) -> Iterator[RealSitl]:
-    s = _start("copter", 2, COPTER_HOME, dem, tmp_path_factory)
-    yield s
-    s.stop()
-
-
-@pytest.fixture(scope="module")
 def rover(dem, tmp_path_factory) -> Iterator[RealSitl]:
     s = _start("rover", 1, ROVER_HOME, dem, tmp_path_factory)
     yield s
     s.stop()
 
 
-@pytest.fixture(scope="module")
-def rover2(dem, tmp_path_factory) -> Iterator[RealSitl]:
-    s = _start("rover", 3, ROVER_HOME, dem, tmp_path_factory)
-    yield s
-    s.stop()
+@pytest.fixture
+def fresh_sitl(dem, tmp_path_factory):
+    """``fresh_sitl(kind, instance)``: a SITL booted for this test only (a flight leaves the
+    vehicle in the air), stopped after it."""
+    started: list[RealSitl] = []
+
+    def start(kind: str, instance: int) -> RealSitl:
+        s = _start(kind, instance, COPTER_HOME if kind == "copter" else ROVER_HOME, dem, tmp_path_factory)
+        started.append(s)
+        return s
+
+    yield start
+    for s in started:
+        s.stop()

@@ -29,8 +29,8 @@ def test_rover__companion_drives_to_done_at_the_planned_speed(rover, capsys, dem
     assert f.end_to_goal_m < 10.0
 
 
-def test_rover__in_flight_replacement_is_taken_in_auto(rover2):
-    r = replace_in_flight(rover2, vehicle="ugv", moved_by_deg=(-0.0003, 0.0005))
+def test_rover__in_flight_replacement_is_taken_in_auto(fresh_sitl):
+    r = replace_in_flight(fresh_sitl("rover", 3), vehicle="ugv", moved_by_deg=(-0.0003, 0.0005))
     print(f"\nrover replacement: ranges {r.plan_ranges}, {r.items_written} items in {r.transfer_s * 1000:.0f} ms, "
           f"{r.restarts} restarts; reached the new waypoint {r.reached_new_wp_m:.1f} m from it")
     assert r.items_written == 1
