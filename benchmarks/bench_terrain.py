@@ -311,13 +311,16 @@ def _build_child(tile: str, vehicle: str) -> dict:
     ny, nx = terr.shape
     s = tuple(float(v) for v in terr.cell_center_xy(5, 5))
     g = tuple(float(v) for v in terr.cell_center_xy(ny - 6, nx - 6))
-    times = []
+    times, cpu = [], []
     for _ in range(REPEATS + 1):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         build_problem(terr, prof, s, g)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    # CPU seconds too: on a machine shared with other jobs wall time measures the queue
     return dict(tile=tile, vehicle=vehicle, grid=[ny, nx], first_s=round(times[0], 3),
-                best_s=round(min(times[1:]), 3), peak_rss_mb=round(_peak_rss_mb(), 0))
+                best_s=round(min(times[1:]), 3), first_cpu_s=round(cpu[0], 3), best_cpu_s=round(min(cpu[1:]), 3),
+                peak_rss_mb=round(_peak_rss_mb(), 0))
 
 
 def bench_build() -> None:

@@ -44,6 +44,18 @@ def _bilinear(z, u, v):
 
 
 @njit(cache=True)
+def cell_heights(z, uu, vv, tie, upper, out):
+    """``out[i]``: the bilinear height of ``z`` at (uu[i], vv[i]), or (``upper``) max(bilinear,
+    nearest pixel) as ``gdgaco_mav.geo.source.upper`` (ties to the higher pixel)."""
+    for i in range(uu.shape[0]):
+        b = _bilinear(z, uu[i], vv[i])
+        if upper:
+            nn = _nearest_tie(z, uu[i], vv[i], tie)
+            b = b if b > nn else nn
+        out[i] = b
+
+
+@njit(cache=True)
 def _nearest_tie(z, u, v, tie):
     rows, cols = z.shape
     ca = min(max(int(math.floor(u + 0.5 - tie)), 0), cols - 1)

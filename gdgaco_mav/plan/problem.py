@@ -44,7 +44,7 @@ from gdgaco_mav.config import PlannerParams, VehicleProfile
 from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.geo.slope import ground_leg
-from gdgaco_mav.geo.source import GROUND_STEP_PX, NEAREST_TIE_PX, SAMPLE_STEP_PX, bilinear, surface_of, upper
+from gdgaco_mav.geo.source import GROUND_STEP_PX, NEAREST_TIE_PX, SAMPLE_STEP_PX, surface_of
 from gdgaco_mav.geo.terrain import Terrain, implausible
 from gdgaco_mav.plan import _build_kernels as bk
 from gdgaco_mav.plan import _graph_kernels as gk
@@ -284,12 +284,13 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
             f"terrain: a {ny}x{nx}x{n_layers} {'air' if profile.is_air else 'ground'} graph has "
             f"{n * len(dirs):,} edge slots (limit {MAX_EDGE_SLOTS:,}); plan on a smaller window")
 
+    z_cells = np.empty(ny * nx)
     if profile.is_air:
         guard = surf.guard_raster(lateral_margin_m=profile.air.lateral_margin_m,
                                   void_extra_m=profile.air.void_extra_clearance_m)
-        z_cells = upper(guard, uu, vv)
+        bk.cell_heights(guard, uu, vv, NEAREST_TIE_PX, True, z_cells)  # = geo.source.upper
     else:
-        z_cells = bilinear(surf.raster.heights_m, uu, vv)
+        bk.cell_heights(surf.raster.heights_m, uu, vv, NEAREST_TIE_PX, False, z_cells)  # = geo.source.bilinear
     node_z = (z_cells[:, None] + layers[None, :]).ravel()
     # static obstacle clearance (eq. 10) on node centres
     if static:

@@ -359,3 +359,17 @@ def test_voids__copter_keeps_extra_clearance_rover_treats_them_as_unknown(tmp_pa
     assert ru.ok
     ur = path_to_waypoints(ru.xyz_m, terrain=t, profile=ugv, start_xy=s, goal_xy=g)
     assert ur.void_length_m == 0.0 and ur.length_m > 1.05 * math.dist(s, g)  # driven round it
+
+
+def test_cell_heights_kernel__matches_the_numpy_source_readings():
+    from gdgaco_mav.geo.source import NEAREST_TIE_PX, bilinear, upper
+    from gdgaco_mav.plan import _build_kernels as bk
+
+    rng = np.random.default_rng(2)
+    z = rng.uniform(0, 500, (9, 11)).astype(np.float32)
+    u, v = rng.uniform(-1, 11, 500), rng.uniform(-1, 9, 500)
+    u[:20] = np.round(u[:20]) + 0.5  # on pixel borders
+    for flag, ref in ((False, bilinear), (True, upper)):
+        out = np.empty(500)
+        bk.cell_heights(z, u, v, NEAREST_TIE_PX, flag, out)
+        np.testing.assert_allclose(out, ref(z, u, v), rtol=1e-6)
