@@ -373,3 +373,29 @@ def test_cell_heights_kernel__matches_the_numpy_source_readings():
         out = np.empty(500)
         bk.cell_heights(z, u, v, NEAREST_TIE_PX, flag, out)
         np.testing.assert_allclose(out, ref(z, u, v), rtol=1e-6)
+
+
+def test_plan_command__widens_the_corridor_before_reporting_no_path(tmp_path):
+    import json
+
+    from affine import Affine
+
+    from gdgaco_mav.cli import main
+    from tests.geo._synthetic import write_geotiff
+
+    step = 1 / 1200
+    z = np.full((200, 200), 300.0, dtype=np.float32)
+    z[:150, 100] = 800.0  # a wall no rover climbs, open only in the far south
+    dem = write_geotiff(tmp_path / "wall.tif", z, crs="EPSG:4326", transform=Affine(step, 0, 8.0, 0, -step, 46.2))
+    lat = 46.2 - 75.5 * step
+    start, goal = f"{lat:.6f},{8.0 + 90.5 * step:.6f}", f"{lat:.6f},{8.0 + 110.5 * step:.6f}"
+    rep = tmp_path / "r.json"
+    rc = main(["plan", "--dem", str(dem), "--start", start, "--goal", goal, "--planner", "astar", "--margin", "1000",
+               "--out", str(tmp_path / "m.waypoints"), "--report", str(rep), "--quiet"])
+    assert rc == 0
+    reads = json.loads(rep.read_text())["terrain"]["read"]
+    assert [r["margin_m"] for r in reads] == [1000.0, 3000.0, 9000.0]
+    assert [r["status"] for r in reads] == ["no_path", "no_path", "exact"]
+    rc = main(["plan", "--dem", str(dem), "--start", start, "--goal", goal, "--planner", "astar", "--margin", "1000",
+               "--max-margin", "3000", "--out", str(tmp_path / "n.waypoints"), "--quiet"])
+    assert rc == 3 and not (tmp_path / "n.waypoints").exists()
