@@ -207,6 +207,9 @@ def _open_source(path: PathLike) -> _Source:
         ds.close()
         raise TerrainFileError(f"{p}: has no raster band")
     t = ds.transform
+    if not all(math.isfinite(v) for v in (t.a, t.b, t.c, t.d, t.e, t.f)):  # a damaged header (make fuzz)
+        ds.close()
+        raise TerrainFileError(f"{p}: invalid geotransform (non-finite values)")
     if t.b != 0 or t.d != 0:
         ds.close()
         raise TerrainFileError(f"{p}: rotated geotransforms are not supported")
@@ -216,7 +219,13 @@ def _open_source(path: PathLike) -> _Source:
     nodata = ds.nodata
     if nodata is None and _hgt_kind(os.path.basename(p)):
         nodata = float(SRTM_VOID)
-    return _Source(path=p, gdal_path=gpath, crs=pyproj.CRS.from_user_input(ds.crs.to_wkt()),
+    try:  # a CRS that PROJ cannot convert to WGS84 is as unusable as none (found by make fuzz)
+        crs = pyproj.CRS.from_user_input(ds.crs.to_wkt())
+        pyproj.Transformer.from_crs(crs, _WGS84, always_xy=True)
+    except (pyproj.exceptions.CRSError, pyproj.exceptions.ProjError) as exc:
+        ds.close()
+        raise TerrainFileError(f"{p}: unusable CRS ({_one_line(exc)})") from None
+    return _Source(path=p, gdal_path=gpath, crs=crs,
                    transform=t, width=ds.width, height=ds.height, nodata=nodata, ds=ds)
 
 
