@@ -112,6 +112,10 @@ class AutopilotCore:
     truth_sink: Callable[[dict], None] | None = None
     interferer: bool = False
     storage_ready_s: float | None = None  #: see build_core
+    #: the scenario's traffic clock starts when the vehicle arms (encounters timed from the mission's
+    #: start, whatever the companion's start-up took at a speed-up); default: from boot
+    traffic_from_arming: bool = False
+    _armed_at_sim: float | None = None
     # --- state ---
     streams: dict[int, float] = field(default_factory=dict)
     _last_sent: dict[int, float] = field(default_factory=dict)
@@ -130,6 +134,15 @@ class AutopilotCore:
             self.streams = dict(PX4_DEFAULT_STREAMS)
 
     # --- helpers -----------------------------------------------------------------------------
+    def traffic_time_s(self) -> float:
+        """The time of the scenario's traffic (simulated s): from boot, or from arming."""
+        t = self.vehicle.sim_time_s
+        if not self.traffic_from_arming:
+            return t
+        if self._armed_at_sim is None and self.vehicle.armed:
+            self._armed_at_sim = t
+        return 0.0 if self._armed_at_sim is None else t - self._armed_at_sim
+
     @property
     def ekf_ready(self) -> bool:
         return self._ekf_ready
@@ -167,6 +180,13 @@ class AutopilotCore:
             return [self._mission_current()] if ok else [self._text(4, "Mission seq out of range")]
         if kind == "SET_MODE":
             return self._set_mode_custom(msg.custom_mode)
+        if kind == "SET_POSITION_TARGET_GLOBAL_INT":  # GUIDED go-to (position only), AMSL or above home
+            v = self.vehicle
+            if v.mode == "GUIDED" and msg.coordinate_frame in (5, 6, 0, 3):
+                x, y, _ = v.frame.to_local(msg.lat_int / 1e7, msg.lon_int / 1e7)
+                z = float(msg.alt) + (v.home_alt_m if msg.coordinate_frame in (6, 3) else 0.0)
+                v._guided_target = (float(x), float(y), z)
+            return []
         if kind == "REQUEST_DATA_STREAM":
             interval = 1.0 / msg.req_message_rate if msg.start_stop and msg.req_message_rate > 0 else -1.0
             ids = STREAMABLE if msg.req_stream_id == 0 else DATA_STREAM_GROUPS.get(msg.req_stream_id, ())
@@ -434,7 +454,7 @@ class AutopilotCore:
         sim_now = self.vehicle.sim_time_s
         out: list[Out] = []
         movers = self.traffic.moving_obstacles
-        for i, state in enumerate(self.traffic.traffic_at(sim_now)):
+        for i, state in enumerate(self.traffic.traffic_at(self.traffic_time_s())):
             due = self._adsb_due.get(i, -math.inf)
             if force or sim_now >= due:
                 # spread the targets over the interval, like a receiver relaying as they come in
@@ -487,9 +507,10 @@ class AutopilotCore:
         separations = []
         radius = v.profile.vehicle.radius_m
         if self.traffic is not None:
+            tt = self.traffic_time_s()
             for ob in self.traffic.moving_obstacles:
-                d = float(ob.signed_distance_at(v.sim_time_s, v.x_m, v.y_m, v.z_m)) - radius
-                ox, oy, oz = (float(c) for c in ob.position_at(v.sim_time_s))
+                d = float(ob.signed_distance_at(tt, v.x_m, v.y_m, v.z_m)) - radius
+                ox, oy, oz = (float(c) for c in ob.position_at(tt))
                 olat, olon, _ = self.vehicle.frame.to_geodetic(ox, oy, oz)
                 separations.append(dict(id=ob.id, separation_m=round(d, 3),
                                         distance_m=round(math.dist((ox, oy, oz), (v.x_m, v.y_m, v.z_m)), 3),

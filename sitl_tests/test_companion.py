@@ -86,30 +86,37 @@ def test_companion__replans_in_flight_with_verified_uploads_and_keeps_clear_of_t
 
 # --- the one policy against the fake autopilot, default settings, true separations -------------
 ENCOUNTERS = [
-    # scenario, vehicle, goal, speed-up, wall-time limit
-    ("taunus_copter_head_on.toml", "copter", "50.14,8.53", 20.0, 60),
-    ("taunus_copter_crossing.toml", "copter", "50.14,8.53", 20.0, 60),
-    ("taunus_ugv_head_on.toml", "ugv", "50.08,8.54", 40.0, 60),
+    # scenario, vehicle, goal, speed-up, wall-time limit, seed (the scenario's: the same first mission
+    # as `gdgaco-mav simulate`, whose open loop collides)
+    # `must_act`: the first plan cannot avoid it (head-on and crossing intruders beyond the default
+    # 2 km sensor at planning, or on a collision course anyway); an overtaken one is in range at
+    # take-off with an exact constant-velocity prediction, so the first plan may already avoid it
+    ("taunus_copter_head_on.toml", "copter", "50.14,8.53", 20.0, 60, 4, True),
+    ("taunus_copter_crossing.toml", "copter", "50.14,8.53", 20.0, 60, 3, True),
+    ("taunus_ugv_head_on.toml", "ugv", "50.08,8.54", 40.0, 60, 5, True),
+    ("taunus_copter_overtaking.toml", "copter", "50.14,8.53", 20.0, 60, 4, False),
+    ("taunus_ugv_overtaking.toml", "ugv", "50.08,8.54", 40.0, 60, 5, False),
 ]
 
 
-@pytest.mark.parametrize("scenario, vehicle, goal, speedup, max_time", ENCOUNTERS,
+@pytest.mark.parametrize("scenario, vehicle, goal, speedup, max_time, seed, must_act", ENCOUNTERS,
                          ids=[e[0].removesuffix(".toml") for e in ENCOUNTERS])
 def test_companion__default_settings_keep_every_true_separation_positive(start_autopilot, tmp_path, capsys,
                                                                          scenario, vehicle, goal, speedup,
-                                                                         max_time):
-    """Head-on and crossing encounters on real terrain, copter and UGV: the daemon with default
+                                                                         max_time, seed, must_act):
+    """Head-on, crossing and overtaking encounters on real terrain, copter and UGV: the daemon with default
     settings (ADS-B at the fake's simulated-time rate, protected cylinders, closing-speed C_Id and
     time to CPA, re-plan in its worker, safe action) reaches the goal and the fake autopilot's
     truth log shows a positive separation from every obstacle at every sample."""
     truth = tmp_path / "truth.jsonl"
     scen = REPO_ROOT / "config" / "scenarios" / scenario
     ap = start_autopilot(scen, speedup=speedup, truth=truth)
+    ap.call(lambda core: setattr(core, "traffic_from_arming", True))  # encounters timed from the mission start
     dem = REPO_ROOT / "gdgaco_mav" / "data" / "taunus_srtm3_N50E008_crop.tif"
     margin, res = ("1000", "90") if vehicle == "copter" else ("600", "30")
     events = tmp_path / "events.jsonl"
     code = main(["companion", "--connect", ap.url, "--dem", str(dem), "--goal", goal, "--vehicle", vehicle,
-                 "--margin", margin, "--resolution", res, "--seed", "2", "--arm-and-start",
+                 "--margin", margin, "--resolution", res, "--seed", str(seed), "--arm-and-start",
                  "--time-scale", str(speedup), "--max-time", str(max_time), "--events", str(events),
                  "--state-dir", str(tmp_path / "state"), "--quiet"])
     out = capsys.readouterr().out
@@ -117,9 +124,11 @@ def test_companion__default_settings_keep_every_true_separation_positive(start_a
     assert m is not None, out
     rows = _truth(truth)
     least = min(r["min_separation_m"] for r in rows)
-    actions = [json.loads(line) for line in events.read_text().splitlines() if '"action"' in line]
+    recs = [json.loads(line) for line in events.read_text().splitlines() if line.strip()]
+    actions = [r for r in recs if r["event"] == "action" and r.get("action") not in ("start_mission", "resume")]
     print(f"{scenario}: state {m.group(1)}, uploads {m.group(2)}, re-plans {m.group(3)}, rejected {m.group(4)}, "
           f"safe actions {len(actions)}, least true separation {least:.1f} m")
     assert code == 0 and m.group(1) == "done"
-    assert int(m.group(3)) + len(actions) >= 1  # the encounter was acted on
+    if must_act:
+        assert int(m.group(3)) + len(actions) >= 1, recs  # the encounter was acted on
     assert least > 0.0  # from the fake autopilot's truth log, never from the daemon's own model

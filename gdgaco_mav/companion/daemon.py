@@ -129,6 +129,8 @@ class SafeAction:
     kind: str
     reason: str
     target_xyz_m: tuple[float, float, float] | None = None  #: climb/descend: where to hold (local frame)
+    dz_m: float = 0.0  #: climb (+) / descend (−) from the current position
+
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -530,7 +532,9 @@ class Daemon:
         return []
 
     def _act(self, now_s: float, kind: str, q: np.ndarray | None, reason: str) -> list[Action]:
-        self.action = SafeAction(kind=kind, reason=reason,
+        dz = 0.0 if q is None or kind not in ("climb", "descend") else self.p.avoidance.climb_m * (
+            1.0 if kind == "climb" else -1.0)
+        self.action = SafeAction(kind=kind, reason=reason, dz_m=dz,
                                  target_xyz_m=None if q is None else (float(q[0]), float(q[1]), float(q[2])))
         self.counters.actions += 1
         self.state = DaemonState.ACTION if not self._upload_outstanding else self.state
