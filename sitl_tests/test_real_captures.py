@@ -109,3 +109,25 @@ def test_fake_takes_partial_writes_and_a_whole_upload_in_flight_like_real_arduco
     assert fake == real
     texts = [m.text for _, m in capture if m.get_type() == "STATUSTEXT"]
     assert texts.count("Auto mission changed, restarted command") >= 6
+
+
+def test_real_arducopter_forwards_adsb_from_another_port_and_the_product_decodes_it():
+    """``tests/data/ardupilot-copter-replan-adsb.tlog``: the daemon's link while a scripted
+    intruder (system 200) sent ADSB_VEHICLE into SITL's SERIAL2: ArduPilot forwarded every report
+    unchanged (source ids kept) to the daemon's port, and the daemon re-planned (a second
+    MISSION_COUNT, accepted in AUTO)."""
+    from gdgaco_mav.link.telemetry import Telemetry
+
+    capture = read_capture(DATA / "ardupilot-copter-replan-adsb.tlog")
+    adsb = [m for _, m in capture if m.get_type() == "ADSB_VEHICLE"]
+    assert len(adsb) > 50 and {(m.get_srcSystem(), m.get_srcComponent()) for m in adsb} == {(200, 1)}
+    tel = Telemetry(system_id=1, component_id=1)
+    for t, m in capture:
+        tel.update(t, m)
+    seen = [o for o in tel.drain_traffic() if o.source == "adsb"]
+    assert len(seen) == len(adsb) and {o.icao_address for o in seen} == {0xABCDEF}
+    first = adsb[0]
+    assert seen[0].lat_deg == pytest.approx(first.lat / 1e7) and seen[0].lon_deg == pytest.approx(first.lon / 1e7)
+    counts = [m for _, m in capture if m.get_type() == "MISSION_COUNT" and m.get_srcComponent() != 1]
+    acks = [m.type for _, m in capture if m.get_type() == "MISSION_ACK" and m.get_srcComponent() == 1]
+    assert len(counts) == 2 and acks.count(0) >= 2  # the first mission and the re-plan, both accepted
