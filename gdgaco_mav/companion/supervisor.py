@@ -300,13 +300,15 @@ class CompanionService:
         self.planner = PlanEvents(inner, self.events, frame, energy_model=label)
         veh = profile.vehicle
         from gdgaco_mav.companion.worker import ThreadWorker
+        from gdgaco_mav.energy.feasibility import UploadEnergyCheck
         from gdgaco_mav.plan.validity import ValidityChecker
 
         params = DaemonParams(threat=self.cfg.threat, avoidance=profile.avoidance, vehicle_radius_m=veh.radius_m,
                               clearance_m=veh.clearance_m, min_interval_s=self.o.replan_interval_s,
                               is_air=profile.is_air, min_agl_m=profile.air.min_agl_m if profile.is_air else 0.0)
         daemon = Daemon(self.planner, to_local=frame.to_local, goal_xy=inner.goal_xy, params=params,
-                        worker=ThreadWorker(), checker=ValidityChecker(terrain, profile, static))
+                        worker=ThreadWorker(), checker=ValidityChecker(terrain, profile, static),
+                        energy_check=UploadEnergyCheck(profile))  # every upload against BATTERY_STATUS
         daemon.sink = self.events  # the policy's own events (check, hold, action)
         self.daemon = daemon
         self.frame = frame
