@@ -132,3 +132,20 @@ def test_companion__default_settings_keep_every_true_separation_positive(start_a
     if must_act:
         assert int(m.group(3)) + len(actions) >= 1, recs  # the encounter was acted on
     assert least > 0.0  # from the fake autopilot's truth log, never from the daemon's own model
+
+
+def test_fake_autopilot__adsb_at_its_simulated_time_rate_so_a_speedup_does_not_starve_the_table():
+    """At 40x the fake sends each target's ADSB_VEHICLE at 1 Hz *simulated*: ~40 per wall second,
+    so the daemon's table (expiry 10 s on its scaled clock) never loses a track between reports."""
+    from sitl_tests.mock_autopilot import build_world_core
+    from sitl_tests.mock_core import MSG_ADSB_VEHICLE
+
+    core = build_world_core(COPTER_SCENARIO, speedup=40.0, ekf_delay_s=0.0)
+    core.streams[MSG_ADSB_VEHICLE] = 1.0
+    n_targets = len(core.traffic.moving_obstacles)
+    sent = 0
+    tick = 0.005  # MockAutopilot's own tick (tick_s)
+    for k in range(int(5.0 / tick) + 1):  # 5 s of wall clock = 200 s simulated
+        sent += sum(1 for _, m in core.tick(tick * k) if m.get_type() == "ADSB_VEHICLE")
+    per_target_hz_sim = sent / n_targets / (5.0 * 40.0)
+    assert 0.8 <= per_target_hz_sim <= 2.0  # ~1 Hz simulated (before: 1 Hz wall = 0.025 Hz simulated)
