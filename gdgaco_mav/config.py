@@ -440,9 +440,18 @@ class CompanionParams:
     energy_calibration: bool = True  #: feed BATTERY_STATUS/SYS_STATUS power into the RLS
     energy_min_samples: int = 30  #: samples before a calibrated model is used
     energy_forgetting: float = 0.995
+    #: in-flight re-plans: the warm-started colony needs fewer ants and iterations (benchmarks/bench_replan.py);
+    #: 0 = the [planner] value
+    replan_ants: int = 10
+    replan_iterations: int = 20
+    replan_stall_iterations: int = 4
+    replan_time_budget_s: float = 0.5
 
     def __post_init__(self) -> None:
         _check(self.autopilot in ("auto", "ardupilot", "px4"), "autopilot: expected 'auto', 'ardupilot' or 'px4'")
+        _check(min(self.replan_ants, self.replan_iterations, self.replan_stall_iterations) >= 0
+               and self.replan_time_budget_s > 0, "replan_ants/iterations/stall_iterations >= 0 and "
+                                                  "replan_time_budget_s > 0 required")
         _check(self.margin_m > 0 and self.resolution_m >= 0, "margin_m > 0 and resolution_m >= 0 required")
         _check(self.tick_s > 0 and self.replan_interval_s > 0 and self.max_time_s >= 0,
                "tick_s/replan_interval_s > 0 and max_time_s >= 0 required")

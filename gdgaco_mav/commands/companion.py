@@ -158,7 +158,9 @@ def run(args: argparse.Namespace) -> int:
           f"{c.replans_rejected} rejected, {c.uploads_failed} failed uploads)"
           + (" [dry run: nothing written]" if opts.dry_run else ""))
     if d.active is None:
-        raise NoPathError(f"no mission uploaded: {d.hold_reason or 'stopped before a plan'}", reason="no_mission")
+        why = d.hold_reason or (f"a plan was made but all {c.uploads_failed} uploads of it failed (the log says why)"
+                                if c.uploads_failed else "stopped before a plan")
+        raise NoPathError(f"no mission uploaded: {why}", reason="no_mission")
     if svc.stop_reason.startswith("signal"):
         return 0
     return 0 if d.state.value == "done" else 1

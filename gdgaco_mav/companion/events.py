@@ -44,7 +44,6 @@ EVENTS: dict[str, str] = {
     "hold": "the daemon keeps the current mission (reason)",
     "progress": "the flight's progress (seq, total, distance_to_goal_m, flown_m, battery_pct)",
     "energy_model": "a calibrated energy model (model, params, samples, rms_w, applied)",
-    "statustext": "a STATUSTEXT sent to the ground station (text, severity)",
     "reconnect": "the link dropped or came back (state, attempt, delay_s, error)",
     "done": "the daemon stopped (reason, state, uploads, replans, elapsed_s)",
     "error": "something failed (what, error)",

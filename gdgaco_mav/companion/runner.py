@@ -19,8 +19,9 @@ from dataclasses import dataclass
 from gdgaco_mav.companion.daemon import Daemon, DaemonState, Upload
 from gdgaco_mav.companion.events import EventSink, null_sink
 from gdgaco_mav.errors import LinkError
+from gdgaco_mav.link.mavlink import mavlink
 from gdgaco_mav.link.vehicle import VehicleControl, resume_seq
-from gdgaco_mav.world.threat import protected
+from gdgaco_mav.world.threat import protected_tracks
 from gdgaco_mav.world.traffic import TrafficTable
 
 log = logging.getLogger(__name__)
@@ -44,6 +45,7 @@ class Runner:
         self.events = events  #: upload / replan events (docs/events.md)
         self.dry_run = dry_run  #: ``client`` writes nothing (a DryRunClient): uploads are recorded, not sent
         self._trigger_wall: float | None = None  #: wall time of the tick that started the pending re-plan
+        self._requested = 0  #: the daemon's re-plan requests seen so far
         self.link = link
         self.client = client
         self.table = table
@@ -60,12 +62,15 @@ class Runner:
         self.vehicle = VehicleControl(link, on_message=self._ingest)
 
     def pump(self, duration_s: float) -> None:
-        """Receive for ``duration_s`` (wall): telemetry and traffic kept current."""
+        """Receive for ``duration_s`` (wall): telemetry and traffic kept current. Returns early when
+        the daemon's plan worker finishes a plan, so the next tick takes the answer at once."""
         end = self.wall() + duration_s
+        worker = getattr(self.daemon, "worker", None)
+        was_busy = bool(getattr(worker, "busy", False))
         while True:
-            self.link.recv(max(0.0, min(0.05, end - self.wall())))
+            self.link.recv(max(0.0, min(0.02 if was_busy else 0.05, end - self.wall())))
             self._ingest()
-            if self.wall() >= end:
+            if self.wall() >= end or (was_busy and not getattr(worker, "busy", False)):
                 return
 
     def _ingest(self) -> None:
@@ -91,11 +96,13 @@ class Runner:
         t_tick = self.wall()
         now = self.clock()
         vs = self.link.telemetry.state
-        # ADS-B carries no size: each track is its protected volume (AVD_F_DIST_XY / _Z cylinder)
-        actions = self.daemon.step(now, vs, protected(self.table.obstacles(now), self.table.params))
-        if self._trigger_wall is None and (self.daemon.state == DaemonState.REPLANNING
-                                           or any(a.reason == "replan" for a in actions)):
-            self._trigger_wall = t_tick  # the tick that saw the threat (and started the re-plan)
+        # ADS-B carries no size: each track is its protected volume (by emitter category, world/threat.py)
+        actions = self.daemon.step(now, vs, protected_tracks(self.table.tracks(now), self.table.params))
+        requested = getattr(self.daemon.counters, "replans_requested", 0)
+        if self._trigger_wall is None and (requested > self._requested or self.daemon.state == DaemonState.REPLANNING
+                                           or any(getattr(a, "reason", "") == "replan" for a in actions)):
+            self._trigger_wall = t_tick  # the tick that saw the threat (and asked for the re-plan)
+        self._requested = requested
         for a in actions:
             if isinstance(a, Upload):
                 self._carry_out(a)
@@ -104,10 +111,11 @@ class Runner:
 
     def _command_action(self, a) -> None:
         """A safe action or a resume of the policy, as flight-mode changes (BRAKE/LOITER/HOLD/RTL/LAND,
-        AUTO to resume). Climb/descend need a position target and are flown as BRAKE here."""
+        AUTO to resume). Climb/descend: GUIDED, then a SET_POSITION_TARGET_GLOBAL_INT straight up/down
+        by the action's ``dz_m`` from where the vehicle is."""
         kind = getattr(a, "kind", "resume")
         mode = {"brake": "BRAKE", "loiter": "LOITER", "hold": "HOLD", "rtl": "RTL", "land": "LAND",
-                "climb": "BRAKE", "descend": "BRAKE", "resume": "AUTO"}.get(kind, "BRAKE")
+                "climb": "GUIDED", "descend": "GUIDED", "resume": "AUTO"}.get(kind, "BRAKE")
         result = "dry_run"
         if not self.dry_run:
             is_air = getattr(getattr(self.daemon, "p", None), "is_air", None)
@@ -115,12 +123,25 @@ class Runner:
                 try:
                     self.vehicle.set_mode(m, is_air=is_air)
                     result, mode = "accepted", m
+                    if m == "GUIDED" and getattr(a, "dz_m", 0.0):
+                        self._goto_dz(float(a.dz_m))
                     break
                 except LinkError as exc:
                     if "connection closed" in str(exc):
                         raise
                     result = f"refused: {exc}"
         self.events("action", action=kind, mode=mode, reason=getattr(a, "reason", ""), result=result)
+
+    def _goto_dz(self, dz_m: float) -> None:
+        """GUIDED position target: the current lat/lon, ``dz_m`` above (below) the current altitude
+        (MAV_FRAME_GLOBAL_INT = AMSL; type mask: position only)."""
+        s = self.link.telemetry.state
+        if s.lat_deg is None or s.alt_amsl_m is None:
+            return
+        self.link.send(mavlink.MAVLink_set_position_target_global_int_message(
+            0, self.link.target_system, self.link.target_component, 5, 0b0000_1111_1111_1000,
+            int(round(s.lat_deg * 1e7)), int(round(s.lon_deg * 1e7)), float(s.alt_amsl_m + dz_m),
+            0, 0, 0, 0, 0, 0, 0, 0))
 
     def _carry_out(self, a) -> None:
         """Upload (ACK timed), verify by read-back, set the current item; events; tell the daemon."""

@@ -290,8 +290,15 @@ class CompanionService:
         autopilot = self.o.autopilot if self.o.autopilot != "auto" else AUTOPILOT_NAMES.get(s.autopilot, "ardupilot")
         home = (s.home_lat_deg, s.home_lon_deg, s.home_alt_amsl_m)
 
+        cc = self.cfg.companion
+        base = self.cfg.planner
+        replan_params = dataclasses.replace(  # in flight: the warm-started colony, fewer ants and iterations
+            base, ants=cc.replan_ants or base.ants, iterations=cc.replan_iterations or base.iterations,
+            stall_iterations=cc.replan_stall_iterations or base.stall_iterations)
+
         def leg(goal):
-            return RoutePlanner(terrain, profile, goal_latlon=goal, home=home, params=self.cfg.planner,
+            return RoutePlanner(terrain, profile, goal_latlon=goal, home=home, params=base,
+                                replan_params=replan_params, replan_time_budget_s=cc.replan_time_budget_s,
                                 threat=self.cfg.threat, static_obstacles=static, autopilot=autopilot,
                                 seed=self.o.seed)
 
