@@ -43,30 +43,6 @@ energy_min_samples = 20
 """
 
 
-def _start_traffic_clock_at_takeoff(ap, world) -> bool:
-    """The scenario's traffic times count from take-off (so the crossing happens whatever the start-up
-    took): when the fake's copter is armed, every moving obstacle's reference time is shifted by the
-    simulated time then, for the ADS-B it sends and for its truth log alike. True once done."""
-    import dataclasses
-
-    from sitl_tests.mock_core import TrafficSource
-
-    def shift(core) -> bool:
-        nonlocal world
-        v = core.vehicle
-        if not v.armed or core.traffic is None:
-            return False
-        t_arm = float(v.sim_time_s)
-        moved = tuple(dataclasses.replace(ob, t0_s=ob.t0_s + t_arm) for ob in world.moving_obstacles)
-        world = dataclasses.replace(world, moving_obstacles=moved)
-        core.traffic = TrafficSource(traffic_at=world.traffic_at, moving_obstacles=world.moving_obstacles,
-                                     static_obstacles=world.static_obstacles)
-        print(f"(traffic clock: take-off at simulated t = {t_arm:.0f} s)", flush=True)
-        return True
-
-    return bool(ap.call(shift))
-
-
 def _warm_up(out: Path) -> None:
     """Compile the planner's kernels before the clock runs (a fresh clone's first plan spends several
     seconds in numba; the cache on disk makes every later process start warm): the same route
@@ -226,7 +202,10 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     _warm_up(out)
     ap_ = MockAutopilot.from_scenario(SCENARIO, listen="tcp:127.0.0.1:0", speedup=args.speedup, truth=truth_path,
-                                      ekf_delay_s=0.5).start()
+                                      ekf_delay_s=0.5)
+    # the scenario's traffic times count from arming: the crossing happens whatever the start-up took
+    ap_.call(lambda core: setattr(core, "traffic_from_arming", True))
+    ap_.start()
     print(f"fake ArduCopter on tcp:127.0.0.1:{ap_.port} (x{args.speedup:g}), scenario {SCENARIO.name}", flush=True)
     cmd = [sys.executable, "-m", "gdgaco_mav.cli", "companion", "--connect", ap_.url, "--dem", str(DEM),
            "--goal", GOAL, "--vehicle", str(vehicle), "--config", str(cfg), "--margin", "1000", "--resolution", "90",
@@ -234,17 +213,9 @@ def main(argv: list[str] | None = None) -> int:
            "--events", str(events_path), "--state-dir", str(out / "demo_state")]
     print("daemon: gdgaco-mav " + " ".join(cmd[3:]), flush=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    from gdgaco_mav.sim.scenario import load_scenario
-
-    world = load_scenario(SCENARIO).materialise(seed=None)
     proc = subprocess.Popen(cmd, env=env)
     try:
-        shifted = False
-        while proc.poll() is None:
-            if not shifted:
-                shifted = _start_traffic_clock_at_takeoff(ap_, world)
-            time.sleep(0.05)
-        code = proc.returncode
+        code = proc.wait()
     finally:
         if proc.poll() is None:
             proc.terminate()
