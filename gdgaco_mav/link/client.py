@@ -25,7 +25,7 @@ from gdgaco_mav.config import LinkParams
 from gdgaco_mav.errors import LinkError, MissionTransferError
 from gdgaco_mav.link.results import MissionResult
 from gdgaco_mav.link.transfer import MissionTransferClient, Operation, Progress, TransferOutcome
-from gdgaco_mav.link.verify import readback_differences, stored_item
+from gdgaco_mav.link.verify import readback_differences, storage_losses, stored_item
 from gdgaco_mav.mission.items import MAV_MISSION_TYPE_MISSION, MissionItem
 from gdgaco_mav.mission.mission import Mission
 
@@ -123,6 +123,9 @@ class MissionClient:
             items, autopilot = tuple(mission.items), mission.autopilot
         else:
             items, autopilot = tuple(mission), self.autopilot()
+        for it in items[1 if autopilot == "ardupilot" else 0:]:
+            for loss in storage_losses(it, autopilot=autopilot):  # e.g. a fractional hold time
+                log.warning("%s will store it differently: %s", autopilot, loss)
         retries = self.not_ready_retries if not_ready_retries is None else not_ready_retries
         wait_s = self.not_ready_wait_s if not_ready_wait_s is None else not_ready_wait_s
         t0 = self.link.clock()
