@@ -192,7 +192,7 @@ def _sample(height, void, u, v):
 
 
 @njit(cache=True)
-def ground_terrain_ok(height, void, use_void, uu, vv, jac, ny, nx, dirs, opp, res, step_px,
+def ground_terrain_ok(height, void, use_void, uu, vv, jac, gentle, ny, nx, dirs, opp, res, step_px,
                       tan_min, tan_max, tan_cross, ok):
     """``ok[cell, d]``: the rover meets grades within [.., tan_max] between samples, eq. 4 between
     the end points within [tan_min, tan_max], cross slope at most ``tan_cross`` and (``use_void``)
@@ -227,6 +227,14 @@ def ground_terrain_ok(height, void, use_void, uu, vv, jac, ny, nx, dirs, opp, re
             j1 = 0.5 * (jac[cell, 1] + jac[cell2, 1])
             j2 = 0.5 * (jac[cell, 2] + jac[cell2, 2])
             j3 = 0.5 * (jac[cell, 3] + jac[cell2, 3])
+            if gentle[cell] and gentle[cell2]:
+                # no slope near either end reaches the limits and no void is near (see
+                # gentle_cells): only eq. 4's lower band edge needs the end heights
+                g4 = abs(_bilinear(height, u0 + du, v0 + dv) - _bilinear(height, u0, v0)) / planar
+                good = g4 >= tan_min - 1e-9
+                ok[cell, d] = good
+                ok[cell2, opp[d]] = good
+                continue
             good = True
             h_prev = 0.0
             h_first = 0.0

@@ -189,6 +189,40 @@ class Problem:
 
 
 # --- building -------------------------------------------------------------------------------
+def _gentle_cells(surf, uu: np.ndarray, vv: np.ndarray, tan_limit: float, use_void: bool, *, reach_px: float
+                  ) -> np.ndarray:
+    """(ny*nx,) True where every bilinear square within ``reach_px`` + 1 source pixels of the cell
+    centre has a gradient bounded below ``tan_limit`` (and, with ``use_void``, no void pixel).
+    ``reach_px`` is half the longest edge in pixels, so an edge whose two ends are gentle lies in
+    such squares only: no grade between its samples and no cross slope can exceed the limit.
+
+    Bound of a square with corners z00, z01, z10, z11: |dh/du| <= max(|z01 - z00|, |z11 - z10|),
+    |dh/dv| <= max(|z10 - z00|, |z11 - z01|), so |grad h| <= hypot(those / pixel size in metres);
+    a 3 % margin covers the pixel size's change over the area (cos latitude) and the frame's
+    distortion."""
+    from scipy import ndimage
+
+    h = surf.raster.heights_m.astype(np.float64)
+    rows, cols = h.shape
+    n = uu.shape[0]
+    if rows < 2 or cols < 2:
+        return np.zeros(n, dtype=bool)
+    px, py = surf.raster.pixel_size_m
+    du = np.abs(np.diff(h, axis=1))
+    dv = np.abs(np.diff(h, axis=0))
+    gu = np.maximum(du[:-1, :], du[1:, :]) / px
+    gv = np.maximum(dv[:, :-1], dv[:, 1:]) / py
+    steep = np.hypot(gu, gv) >= 0.97 * tan_limit  # (rows-1, cols-1) squares
+    if use_void and surf.raster.void_mask.any():
+        vm = surf.raster.void_mask
+        steep |= vm[:-1, :-1] | vm[:-1, 1:] | vm[1:, :-1] | vm[1:, 1:]
+    k = int(math.ceil(reach_px)) + 1
+    near = ndimage.maximum_filter(steep, size=2 * k + 1, mode="nearest")
+    r = np.clip(np.floor(vv).astype(np.int64), 0, rows - 2)
+    c = np.clip(np.floor(uu).astype(np.int64), 0, cols - 2)
+    return ~near[r, c]
+
+
 def _tan(deg: float) -> float:
     return math.inf if deg >= 90.0 else math.tan(math.radians(deg))
 
@@ -308,8 +342,11 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         bk.air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs_c, SAMPLE_STEP_PX, NEAREST_TIE_PX,
                           float(profile.air.min_agl_m), terrain_ok)
     else:
-        bk.ground_terrain_ok(surf.raster.heights_m, surf.raster.void_mask, veh.void_policy == "unknown", uu, vv,
-                             surf.grid_jacobian(terrain), ny, nx, dirs_c, _opposites(dirs), res, GROUND_STEP_PX,
+        use_void = veh.void_policy == "unknown"
+        gentle = _gentle_cells(surf, uu, vv, min(_tan(veh.max_slope_deg), _tan(veh.max_cross_slope_deg)),
+                               use_void, reach_px=float(np.max(np.abs(surf.grid_jacobian(terrain)))) * res * math.sqrt(2) / 2)
+        bk.ground_terrain_ok(surf.raster.heights_m, surf.raster.void_mask, use_void, uu, vv,
+                             surf.grid_jacobian(terrain), gentle, ny, nx, dirs_c, _opposites(dirs), res, GROUND_STEP_PX,
                              math.tan(math.radians(veh.min_slope_deg)), _tan(veh.max_slope_deg),
                              _tan(veh.max_cross_slope_deg), terrain_ok)
     if occupancy is not None:

@@ -399,3 +399,27 @@ def test_plan_command__widens_the_corridor_before_reporting_no_path(tmp_path):
     rc = main(["plan", "--dem", str(dem), "--start", start, "--goal", goal, "--planner", "astar", "--margin", "1000",
                "--max-margin", "3000", "--out", str(tmp_path / "n.waypoints"), "--quiet"])
     assert rc == 3 and not (tmp_path / "n.waypoints").exists()
+
+
+@pytest.mark.parametrize("amp_m", [4.0, 25.0])
+def test_ground_kernel__gentle_shortcut_agrees_with_sampling_every_edge(hills_terrain, xy_of, ugv, amp_m):
+    from gdgaco_mav.geo.slope import ground_leg
+    from gdgaco_mav.geo.source import surface_of
+    from gdgaco_mav.plan.problem import _gentle_cells
+
+    t = hills_terrain(14, seed=9, amp_m=amp_m)
+    z = t.elevation_m.copy()
+    z[2:4, 2:4] += 25.0  # one steep spot among gentle hills
+    t = type(t)(elevation_m=z, resolution_m=t.resolution_m, x_min_m=t.x_min_m, y_max_m=t.y_max_m, frame=t.frame)
+    p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 13, 13))
+    surf = surface_of(t)
+    uu, vv = (a.ravel() for a in surf.grid_uv(t))
+    gentle = _gentle_cells(surf, uu, vv, math.tan(math.radians(15.0)), True, reach_px=math.sqrt(2) / 2)
+    assert gentle.any() and not gentle.all()
+    for r in range(14):
+        for c in range(14):
+            for d, (dr, dc, _) in enumerate(p.dirs.tolist()):
+                if not (0 <= r + dr < 14 and 0 <= c + dc < 14):
+                    continue
+                want = ground_leg(surf, xy_of(t, r, c), xy_of(t, r + dr, c + dc)).within(ugv)
+                assert (p.nbr[p.node_of(r, c), d] >= 0) == want, (r, c, d)
