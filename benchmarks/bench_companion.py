@@ -197,7 +197,7 @@ def tile_rss(vehicle: str = "ugv") -> dict:
     if not TILE.is_file():
         return dict(skipped=f"{TILE} not found")
     home = (50.12, 8.50)
-    goal = (50.85, 8.90)
+    goal = (50.30, 8.70)  # ~25 km: within the UGV battery (a 93 km route is refused: 230 % of it)
     proc, url = fake_autopilot(home=home, terrain=TILE, margin_m=3000.0, vehicle=vehicle)
     tmp = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_companion_tile_{os.getpid()}"
     ev = tmp / "events.jsonl"
