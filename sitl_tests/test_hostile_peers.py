@@ -10,6 +10,7 @@ fails a run that does not end within 60 s: that is a hang detector, not a speed 
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -85,10 +86,15 @@ def test_download__against_a_hostile_peer_ends_with_one_line_and_leaves_no_file(
         assert not out.exists() and not list(tmp_path.glob(".back.plan*"))
 
 
+_SUMMARY = re.compile(r"companion: \w+, (\d+) uploads \(.*?, (\d+) failed uploads\)")
+
+
 @pytest.mark.slow
-def test_companion__against_every_hostile_peer_ends_within_its_max_time_without_a_traceback(tmp_path, config):
-    """One daemon per peer, all at once (they mostly wait): each must stop by itself after
-    --max-time with a documented exit code and no traceback, whatever its peer does."""
+def test_companion__against_every_hostile_peer_uploads_or_fails_and_stops_by_itself(tmp_path, config):
+    """One daemon per peer, all at once: each plans (a coarse grid, so it gets to the upload in a
+    few seconds even with eight at once), then uploads to its peer: verified where the peer
+    answers correctly (under the flood), failed and retried for the others (a peer whose read-back
+    holds bad items fails the verification); each stops by itself at --max-time, no traceback."""
     dem = REPO_ROOT / "gdgaco_mav" / "data" / "taunus_srtm3_N50E008_crop.tif"
     peers = {name: HostilePeer(name).__enter__() for name in sorted(BEHAVIOURS)}
     procs = {}
@@ -97,10 +103,10 @@ def test_companion__against_every_hostile_peer_ends_within_its_max_time_without_
             procs[name] = subprocess.Popen(
                 [sys.executable, "-c", "import sys; from gdgaco_mav.cli import main; sys.exit(main())",
                  "companion", "--connect", peer.url, "--dem", str(dem), "--goal", "50.15,8.60",
-                 "--vehicle", "copter", "--config", str(config), "--timeout", "3", "--max-time", "8", "--quiet",
-                 "--state-dir", str(tmp_path / f"state-{name}")],
+                 "--vehicle", "copter", "--resolution", "400", "--margin", "500", "--config", str(config),
+                 "--timeout", "3", "--max-time", "45", "--quiet", "--state-dir", str(tmp_path / f"state-{name}")],
                 cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        results = {name: (p.communicate(timeout=120), p.returncode) for name, p in procs.items()}
+        results = {name: (p.communicate(timeout=150), p.returncode) for name, p in procs.items()}
     finally:
         for p in procs.values():
             if p.poll() is None:
@@ -108,5 +114,13 @@ def test_companion__against_every_hostile_peer_ends_within_its_max_time_without_
         for peer in peers.values():
             peer.__exit__(None, None, None)
     for name, ((out, err), code) in results.items():
-        assert code in (0, 2, 3, 4), f"{name}: exit {code}\n{err[-2000:]}"
+        # 0/2/3/4 as documented; 1 is the daemon's "stopped at --max-time before DONE" (docs/hardening.md)
+        assert code in (0, 1, 2, 3, 4), f"{name}: exit {code}\n{err[-2000:]}"
         assert "Traceback" not in err and "internal error" not in err, f"{name}:\n{err[-2000:]}"
+        m = _SUMMARY.search(out)
+        assert m, f"{name}: no summary line\n{out[-1000:]}\n{err[-1000:]}"
+        uploads, failed = int(m.group(1)), int(m.group(2))
+        if name in DOWNLOAD_OK:  # the daemon verifies every upload by read-back: bad items fail it
+            assert uploads >= 1, f"{name}: {m.group(0)}"
+        else:
+            assert uploads == 0 and failed >= 1, f"{name}: {m.group(0)}"
