@@ -126,6 +126,7 @@ def test_px4__modes_and_mission_start_fly_the_planned_mission_to_done(tmp_path):
         assert ev[-1]["event"] == "done" and ev[-1]["state"] == "done" and code == 0
         items = ap.call(lambda core: list(core.mission.items))
         assert items[0].command == 22  # PX4: no home item, the take-off first
+        assert ap.received.get("STATUSTEXT", 0) >= 2  # the ground station heard: mission up, stopped
     finally:
         ap.stop()
 
