@@ -131,3 +131,12 @@ def test_real_arducopter_forwards_adsb_from_another_port_and_the_product_decodes
     counts = [m for _, m in capture if m.get_type() == "MISSION_COUNT" and m.get_srcComponent() != 1]
     acks = [m.type for _, m in capture if m.get_type() == "MISSION_ACK" and m.get_srcComponent() == 1]
     assert len(counts) == 2 and acks.count(0) >= 2  # the first mission and the re-plan, both accepted
+
+
+def test_fake_takes_a_mission_grown_by_partial_writes_in_flight_like_real_arducopter():
+    """Real ArduCopter in AUTO flying item 3 of 5: items 5 and 6 appended by one-item partial
+    writes (end_index = count), then items 4 and 3 replaced; read back as the new 7-item mission."""
+    capture = read_capture(DATA / "ardupilot-copter-inflight-grow.tlog")
+    real, fake = replay(capture, storage_ready_s=0.3)
+    assert [s for s in real if s[0] == "MISSION_COUNT"][-1] == ("MISSION_COUNT", 7)
+    assert fake == real

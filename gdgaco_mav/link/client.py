@@ -211,13 +211,14 @@ class MissionClient:
                 progress: ProgressCallback | None = None) -> TransferOutcome:
         """Put ``mission`` on the vehicle the way ArduPilot takes it best while it flies one.
 
-        When the vehicle holds a mission this client uploaded with the same number of items, only
-        the items whose stored form changed are written (MISSION_WRITE_PARTIAL_LIST), the items
-        after the one being flown (``current_seq``) first and that one last, so the vehicle keeps
-        flying a consistent target until its own item is replaced (ArduCopter/Rover restart the
-        current command whenever it or the next few change: "Auto mission changed, restarted
-        command"). Otherwise (first upload, other length, PX4, unknown current item): the whole
-        mission. :attr:`last_replace` says what was written."""
+        When the vehicle holds a mission this client uploaded, only the items whose stored form
+        changed are written (MISSION_WRITE_PARTIAL_LIST): first the items a longer mission adds
+        (one append each, beyond the old end), then the changed items after the one being flown
+        (``current_seq``), that one last, so the vehicle keeps flying a consistent target until
+        its own item is replaced (ArduCopter/Rover restart the current command whenever it or the
+        next few change: "Auto mission changed, restarted command"). Otherwise (first upload, a
+        shorter mission, PX4, unknown current item): the whole mission. :attr:`last_replace` says
+        what was written."""
         items = tuple(mission.items) if isinstance(mission, Mission) else tuple(mission)
         autopilot = mission.autopilot if isinstance(mission, Mission) else self.autopilot()
         plan = plan_replacement(self.on_vehicle, items, current_seq=current_seq, autopilot=autopilot)
@@ -257,20 +258,24 @@ def plan_replacement(old: Sequence[MissionItem] | None, new: Sequence[MissionIte
         return ReplacePlan(full=True, reason="partial writes are used on ArduPilot only")
     if old is None:
         return ReplacePlan(full=True, reason="the mission on the vehicle is not known")
-    if len(old) != len(new):
+    if len(new) < len(old):  # a partial write cannot shorten the mission
         return ReplacePlan(full=True, reason=f"{len(old)} items on the vehicle, {len(new)} new")
-    if current_seq is None or not 0 < current_seq < len(new):
+    if current_seq is None or not 0 < current_seq < len(old):
         return ReplacePlan(full=True, reason="the item being flown is not known")
-    changed = [i for i in range(1, len(new))  # item 0 is home: never written
+    changed = [i for i in range(1, len(old))  # item 0 is home: never written
                if readback_differences([old[i]], [stored_item(new[i], autopilot=autopilot)], autopilot=autopilot,
                                        home_item=False)]
-    if not changed:
+    # a longer mission grows one item per partial write (ArduPilot takes end_index = count: an
+    # append), beyond the old end, where the vehicle is not flying, before anything else changes
+    appends = [(i, i) for i in range(len(old), len(new))]
+    if not changed and not appends:
         return ReplacePlan(full=False, ranges=(), reason="no item changed")
     after = [i for i in changed if i > current_seq]
     upto = [i for i in changed if i <= current_seq]
-    ranges = [r for r in (_span(after), _span(upto)) if r is not None]
+    ranges = appends + [r for r in (_span(after), _span(upto)) if r is not None]
+    grown = f", {len(appends)} appended" if appends else ""
     return ReplacePlan(full=False, ranges=tuple(ranges),
-                       reason=f"{len(changed)} of {len(new)} items changed, item {current_seq} being flown")
+                       reason=f"{len(changed)} of {len(old)} items changed{grown}, item {current_seq} being flown")
 
 
 def _span(seqs: list[int]) -> tuple[int, int] | None:

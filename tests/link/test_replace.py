@@ -32,6 +32,13 @@ def test_plan__what_storage_rounds_away_is_no_change():
 def test_plan__whole_upload_when_partial_writes_cannot_do_it():
     old = _mission([30, 40])
     assert plan_replacement(None, old, current_seq=3).full
-    assert plan_replacement(old, _mission([30, 40, 50]), current_seq=3).full  # other length
+    assert plan_replacement(_mission([30, 40, 50]), old, current_seq=3).full  # shorter: cannot truncate
     assert plan_replacement(old, old, current_seq=None).full
     assert plan_replacement(old, old, current_seq=3, autopilot="px4").full
+
+
+def test_plan__a_longer_mission_is_appended_item_by_item_first_then_the_changes():
+    old = _mission([30, 40])  # home, takeoff, speed, wp3, wp4, RTL5
+    new = _mission([35, 45, 55, 65])  # ..., wp3..wp6, RTL7
+    plan = plan_replacement(old, new, current_seq=3)
+    assert not plan.full and plan.ranges == ((6, 6), (7, 7), (4, 5), (3, 3))
