@@ -76,3 +76,42 @@ def test_upload_check__refuses_a_route_the_battery_left_cannot_fly():
     assert chk(None, short, SimpleNamespace(battery_remaining_pct=21)).startswith("energy:")  # at the reserve
     warn = dataclasses.replace(copter, battery=dataclasses.replace(copter.battery, on_exceed="warn"))
     assert UploadEnergyCheck(warn)(None, pts, SimpleNamespace(battery_remaining_pct=100)) == ""
+
+
+def test_daemon__uploads_only_what_the_battery_left_can_fly():
+    from gdgaco_mav.companion.daemon import Candidate, Daemon, DaemonParams, Upload
+    from gdgaco_mav.config import ThreatParams
+    from gdgaco_mav.link.telemetry import VehicleState
+    from gdgaco_mav.mission.build import build_mission
+
+    copter = load_vehicle("copter")
+
+    def candidate(now_s, length_m):
+        p = np.array([[0.0, 0.0, 100.0], [length_m / 2, 0.0, 100.0], [length_m, 0.0, 100.0]])
+        t = now_s + np.array([0.0, 0.5, 1.0]) * length_m / 8.0
+        mission = build_mission([(50.0, 8.5, 40.0), (50.0001, 8.5, 40.0), (50.0002, 8.5, 40.0)], profile=copter,
+                                autopilot="ardupilot", home_alt_amsl_m=60.0)
+        seqs = tuple(it.seq for it in mission.route_items if it.command == 16)
+        return Candidate(mission=mission, route_xyz_m=p, route_t_s=t, route_seqs=seqs, clearance_ok=True,
+                         speed_m_s=8.0)
+
+    class Planner:
+        def __init__(self, length_m):
+            self.length_m = length_m
+
+        def initial(self, now_s, position_xyz, tracks, *, termination=None):
+            return candidate(now_s, self.length_m)
+
+        def replan(self, *a, **k):
+            return []
+
+    params = DaemonParams(threat=ThreatParams(sensing_range_m=3000.0, cid_threshold=30.0, warn_time_s=30.0),
+                          vehicle_radius_m=0.5, clearance_m=10.0)
+    for length_m, pct, uploads in ((5_000.0, 100, True), (30_000.0, 100, False), (5_000.0, 25, False)):
+        d = Daemon(Planner(length_m), to_local=lambda la, lo, al: (lo, la, al), goal_xy=(length_m, 0.0),
+                   params=params, energy_check=UploadEnergyCheck(copter))
+        vs = VehicleState(system_id=1, lat_deg=0.0, lon_deg=0.0, alt_amsl_m=100.0, battery_remaining_pct=pct)
+        acts = d.step(0.0, vs, []) + d.step(0.5, vs, []) + d.step(1.0, vs, [])
+        assert any(isinstance(a, Upload) for a in acts) == uploads, (length_m, pct)
+        if not uploads:
+            assert any("energy: needs" in why for _, _, why in d.events)
