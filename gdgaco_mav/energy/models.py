@@ -96,6 +96,23 @@ def ground_edge_energy_j(length_m: ArrayLike, grade_rad: ArrayLike, *, speed_m_s
     return _out(power * (length / speed_m_s))
 
 
+def ground_edge_energy_rise_j(length_m: ArrayLike, rise_m: ArrayLike, *, speed_m_s: float, mass_kg: float,
+                              params: GroundEnergyParams) -> float | np.ndarray:
+    """:func:`ground_edge_energy_j` of an edge given by its surface length and rise (m), without
+    the angle: sin γ = rise / length, cos γ = run / length (the graph builder's form, no trigonometry)."""
+    if not speed_m_s > 0:
+        raise ValueError(f"speed_m_s: must be > 0, got {speed_m_s}")
+    length = np.asarray(length_m, dtype=float)
+    rise = np.asarray(rise_m, dtype=float)
+    safe = np.where(length > 0, length, 1.0)
+    sin_g = np.where(length > 0, rise / safe, 0.0)
+    cos_g = np.sqrt(np.maximum(1.0 - sin_g * sin_g, 0.0))
+    w_n = mass_kg * G_M_S2
+    force = w_n * sin_g + params.rolling_resistance * w_n * cos_g + params.internal_resistance_n
+    power = _regen(force * speed_m_s, params.regen_fraction) + params.onboard_power_w
+    return _out(power * (length / speed_m_s))
+
+
 def multirotor_power_w(speed_m_s: ArrayLike, climb_m_s: ArrayLike, *, mass_kg: float,
                        params: MultirotorEnergyParams) -> float | np.ndarray:
     """Electrical power of a multirotor, W.

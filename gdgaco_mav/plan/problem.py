@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from gdgaco_mav.config import PlannerParams, VehicleProfile
-from gdgaco_mav.energy.models import ground_edge_energy_j, multirotor_edge_energy_j
+from gdgaco_mav.energy.models import ground_edge_energy_j, ground_edge_energy_rise_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.geo.slope import ground_leg
 from gdgaco_mav.geo.source import GROUND_STEP_PX, NEAREST_TIE_PX, SAMPLE_STEP_PX, surface_of
@@ -191,8 +191,8 @@ class Problem:
 # --- building -------------------------------------------------------------------------------
 def _gentle_cells(surf, uu: np.ndarray, vv: np.ndarray, tan_limit: float, use_void: bool, *, reach_px: float
                   ) -> np.ndarray:
-    """(ny*nx,) True where every bilinear square within ``reach_px`` + 1 source pixels of the cell
-    centre has a gradient bounded below ``tan_limit`` (and, with ``use_void``, no void pixel).
+    """(ny*nx,) True where every bilinear square up to ``ceil(reach_px)`` squares from the cell
+    centre's has a gradient bounded below ``tan_limit`` (and, with ``use_void``, no void pixel).
     ``reach_px`` is half the longest edge in pixels, so an edge whose two ends are gentle lies in
     such squares only: no grade between its samples and no cross slope can exceed the limit.
 
@@ -216,7 +216,7 @@ def _gentle_cells(surf, uu: np.ndarray, vv: np.ndarray, tan_limit: float, use_vo
     if use_void and surf.raster.void_mask.any():
         vm = surf.raster.void_mask
         steep |= vm[:-1, :-1] | vm[:-1, 1:] | vm[1:, :-1] | vm[1:, 1:]
-    k = int(math.ceil(reach_px)) + 1
+    k = int(math.ceil(reach_px))  # a point within reach_px of an end lies in a square <= k away from the end's
     near = ndimage.maximum_filter(steep, size=2 * k + 1, mode="nearest")
     r = np.clip(np.floor(vv).astype(np.int64), 0, rows - 2)
     c = np.clip(np.floor(uu).astype(np.int64), 0, cols - 2)
@@ -343,10 +343,11 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
                           float(profile.air.min_agl_m), terrain_ok)
     else:
         use_void = veh.void_policy == "unknown"
+        jac = surf.grid_jacobian(terrain)
         gentle = _gentle_cells(surf, uu, vv, min(_tan(veh.max_slope_deg), _tan(veh.max_cross_slope_deg)),
-                               use_void, reach_px=float(np.max(np.abs(surf.grid_jacobian(terrain)))) * res * math.sqrt(2) / 2)
+                               use_void, reach_px=float(np.max(np.abs(jac))) * res * math.sqrt(2) / 2)
         bk.ground_terrain_ok(surf.raster.heights_m, surf.raster.void_mask, use_void, uu, vv,
-                             surf.grid_jacobian(terrain), gentle, ny, nx, dirs_c, _opposites(dirs), res, GROUND_STEP_PX,
+                             jac, gentle, ny, nx, dirs_c, _opposites(dirs), res, GROUND_STEP_PX,
                              math.tan(math.radians(veh.min_slope_deg)), _tan(veh.max_slope_deg),
                              _tan(veh.max_cross_slope_deg), terrain_ok)
     if occupancy is not None:
@@ -385,7 +386,7 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
             if profile.is_air:
                 energy32[a:b, d] = multirotor_edge_energy_j(planar, dz_t[d], **mr)
             else:
-                energy32[a:b, d] = ground_edge_energy_j(length_t[d], np.arctan2(dz_t[d], planar), **gp)
+                energy32[a:b, d] = ground_edge_energy_rise_j(length_t[d], dz_t[d], **gp)  # = ground_edge_energy_j
         bk.edge_cost(nbr, length_t, energy32, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
                      cost, a)
     del terrain_ok

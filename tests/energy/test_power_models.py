@@ -130,3 +130,15 @@ def test_shipped_profiles_give_plausible_cruise_power():
                                params=copter.multirotor_energy)
     assert 20.0 < p_ugv < 500.0
     assert 150.0 < p_cop < 1000.0
+
+
+def test_ground_edge_energy_from_the_rise__equals_the_angle_form():
+    from gdgaco_mav.energy.models import ground_edge_energy_rise_j
+
+    ugv = load_vehicle("ugv")
+    run = np.array([30.0, 42.4, 30.0, 92.6, 10.0])
+    rise = np.array([0.0, 5.0, -8.0, 40.0, -10.0])
+    length = np.hypot(run, rise)
+    kw = dict(speed_m_s=1.5, mass_kg=ugv.vehicle.mass_kg, params=ugv.ground_energy)
+    np.testing.assert_allclose(ground_edge_energy_rise_j(length, rise, **kw),
+                               ground_edge_energy_j(length, np.arctan2(rise, run), **kw), rtol=1e-12)
