@@ -187,16 +187,18 @@ class AvoidanceParams:
     #: and no checked re-route is on the vehicle
     action_time_s: float = 15.0
     #: what the safe action may do, in order of preference: "brake" (copter BRAKE), "loiter",
-    #: "climb", "descend", "rtl", "land", "hold" (rover HOLD); the first whose stationary
-    #: prediction is clear of every track is taken (else the one with the largest margin)
-    safe_actions: tuple[str, ...] = ("brake", "climb", "descend")
+    #: "sidestep" (GUIDED to a point beside the threat's track), "climb", "descend", "rtl",
+    #: "land", "hold" (rover HOLD); the first whose prediction (moving there, then held) is clear
+    #: of every track is taken (else the one with the largest margin)
+    safe_actions: tuple[str, ...] = ("brake", "sidestep", "climb", "descend")
+    sidestep_margin_m: float = 5.0  #: a sidestep ends this far outside the threat's protected radius
     climb_m: float = 30.0  #: height change of a "climb" / "descend" action
     max_plan_age_s: float = 20.0  #: a plan older than this (daemon clock) is dropped, not uploaded
 
     def __post_init__(self) -> None:
         _check(self.cid_threshold > 0 and self.warn_time_s >= 0 and self.action_time_s >= 0,
                "cid_threshold > 0, warn_time_s >= 0, action_time_s >= 0 required")
-        known = {"brake", "loiter", "climb", "descend", "rtl", "land", "hold"}
+        known = {"brake", "loiter", "sidestep", "climb", "descend", "rtl", "land", "hold"}
         _check(len(self.safe_actions) >= 1 and set(self.safe_actions) <= known,
                f"safe_actions: each one of {sorted(known)}")
         _check(self.climb_m > 0 and self.max_plan_age_s > 0, "climb_m/max_plan_age_s: must be > 0")

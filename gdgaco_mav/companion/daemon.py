@@ -130,6 +130,7 @@ class SafeAction:
     reason: str
     target_xyz_m: tuple[float, float, float] | None = None  #: climb/descend: where to hold (local frame)
     dz_m: float = 0.0  #: climb (+) / descend (−) from the current position
+    offset_ne_m: tuple[float, float] | None = None  #: sidestep: (north, east) from the current position
 
 
 
@@ -211,6 +212,7 @@ class Daemon:
         self._upload_outstanding = False
         self._reached_at_upload: int | None = None
         self._resume_after_upload = False
+        self._pos: np.ndarray | None = None
 
     @property
     def hold_reason(self) -> str:
@@ -463,10 +465,44 @@ class Daemon:
         return []
 
     # --- the safe action -------------------------------------------------------------------
-    def _action_targets(self, pos: np.ndarray, vs: VehicleState) -> list[tuple[str, np.ndarray | None]]:
+    def _sidestep(self, pos: np.ndarray, sensed: list[MovingObstacle], now_s: float) -> np.ndarray | None:
+        """A point beside the most imminent threat's track: perpendicular to its horizontal velocity,
+        on the vehicle's side of the track, just outside its protected radius (+ the vehicle's
+        radius, clearance and ``sidestep_margin_m``); None when the terrain there does not allow it."""
+        high = [a for a in self.last_assessments if a.act]
+        if not high:
+            return None
+        a0 = min(high, key=lambda a: a.time_to_conflict_s)
+        ob = next((o for o in sensed if o.id == a0.obstacle_id), None)
+        if ob is None:
+            return None
+        ox, oy, _ = (float(c) for c in ob.position_at(now_s))
+        v = np.array([ob.vx_m_s, ob.vy_m_s])
+        u = v / np.linalg.norm(v) if np.linalg.norm(v) > 1e-6 else np.array([pos[0] - ox, pos[1] - oy])
+        if np.linalg.norm(u) < 1e-9:
+            return None
+        u = u / np.linalg.norm(u)
+        n = np.array([-u[1], u[0]])
+        side = 1.0 if float(n @ np.array([pos[0] - ox, pos[1] - oy])) >= 0 else -1.0
+        d = ob.radius_m + self.p.vehicle_radius_m + self.p.clearance_m + self.p.avoidance.sidestep_margin_m
+        for s in (side, -side):
+            q = pos + np.array([s * n[0] * d, s * n[1] * d, 0.0])
+            if self.checker is None:
+                return q
+            seg = self.checker.segment(pos, q, 0.0)
+            if self.checker.terrain_ok(seg, ceiling=False):
+                return q
+        return None
+
+    def _action_targets(self, pos: np.ndarray, vs: VehicleState, sensed: list[MovingObstacle] = (),
+                        now_s: float = 0.0) -> list[tuple[str, np.ndarray | None]]:
         out = []
         for kind in self.p.avoidance.safe_actions:
-            if kind in ("climb", "descend"):
+            if kind == "sidestep":
+                q = self._sidestep(pos, list(sensed), now_s)
+                if q is not None:
+                    out.append((kind, q))
+            elif kind in ("climb", "descend"):
                 if not self.p.is_air:
                     continue
                 dz = self.p.avoidance.climb_m * (1 if kind == "climb" else -1)
@@ -482,14 +518,21 @@ class Daemon:
                 out.append((kind, None))
         return out
 
-    def _stationary_margin(self, now_s: float, q: np.ndarray, sensed: list[MovingObstacle]) -> float:
-        """Least (miss − protected radius) of a vehicle held at ``q`` over ``warn_time_s`` (inf: clear)."""
+    def _stationary_margin(self, now_s: float, q: np.ndarray, sensed: list[MovingObstacle],
+                           start: np.ndarray | None = None) -> float:
+        """Least (miss − protected radius) of a vehicle held at ``q`` over ``warn_time_s`` (inf: clear);
+        with ``start``: flown there first at cruise speed (a sidestep), then held."""
         horizon = max(self.threat.warn_limit_s, self.p.avoidance.action_time_s, 1.0)
         every = dataclasses.replace(self.threat, cid_threshold=math.inf, sensing_range_m=math.inf)
-        p = np.vstack([q, q])
-        t = np.array([now_s, now_s + horizon])
+        transit = 0.0 if start is None else float(np.linalg.norm(q - start)) / max(self._speed(), 1e-6)
+        if transit > 1e-6:
+            p = np.vstack([start, q, q])
+            t = np.array([now_s, now_s + transit, now_s + transit + horizon])
+        else:
+            p = np.vstack([q, q])
+            t = np.array([now_s, now_s + horizon])
         margin = math.inf
-        for a in self._assess(now_s, q, np.zeros(3), p, t, sensed, params=every):
+        for a in self._assess(now_s, p[0], np.zeros(3), p, t, sensed, params=every):
             if a.route_conflict:
                 margin = min(margin, a.miss_m - a.safety_radius_m)
         return margin
@@ -497,8 +540,9 @@ class Daemon:
     def _choose_action(self, now_s: float, pos: np.ndarray, vs: VehicleState,
                        sensed: list[MovingObstacle]) -> tuple[str, np.ndarray | None, float]:
         best: tuple[str, np.ndarray | None, float] | None = None
-        for kind, q in self._action_targets(pos, vs):
-            m = self._stationary_margin(now_s, pos if q is None else q, sensed)
+        for kind, q in self._action_targets(pos, vs, sensed, now_s):
+            m = self._stationary_margin(now_s, pos if q is None else q, sensed,
+                                        start=pos if kind == "sidestep" else None)
             if math.isinf(m):
                 return kind, q, m
             if best is None or m > best[2]:
@@ -507,8 +551,12 @@ class Daemon:
             return ("brake" if self.p.is_air else "hold"), None, -math.inf
         return best
 
+    def _speed(self) -> float:
+        return float(self.active.speed_m_s) if self.active is not None else 1.0
+
     def _safe_action(self, now_s: float, pos: np.ndarray, vs: VehicleState, sensed: list[MovingObstacle],
                      held: list[Assessment], high: list[Assessment]) -> list[Action]:
+        self._pos = pos
         soon = [a for a in high if a.time_to_conflict_s <= self.p.avoidance.action_time_s]
         if self.action is None:
             if not soon:
@@ -534,7 +582,10 @@ class Daemon:
     def _act(self, now_s: float, kind: str, q: np.ndarray | None, reason: str) -> list[Action]:
         dz = 0.0 if q is None or kind not in ("climb", "descend") else self.p.avoidance.climb_m * (
             1.0 if kind == "climb" else -1.0)
-        self.action = SafeAction(kind=kind, reason=reason, dz_m=dz,
+        ne = None
+        if kind == "sidestep" and q is not None and self._pos is not None:
+            ne = (float(q[1] - self._pos[1]), float(q[0] - self._pos[0]))
+        self.action = SafeAction(kind=kind, reason=reason, dz_m=dz, offset_ne_m=ne,
                                  target_xyz_m=None if q is None else (float(q[0]), float(q[1]), float(q[2])))
         self.counters.actions += 1
         self.state = DaemonState.ACTION if not self._upload_outstanding else self.state

@@ -47,6 +47,7 @@ from gdgaco_mav.world.threat import ThreatLevel, protected_tracks
 log = logging.getLogger(__name__)
 
 _MODE_OF = {"brake": "BRAKE", "loiter": "LOITER", "hold": "HOLD", "climb": "GUIDED", "descend": "GUIDED",
+            "sidestep": "GUIDED",
             "rtl": "RTL", "land": "LAND"}
 
 

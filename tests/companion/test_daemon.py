@@ -151,8 +151,11 @@ def test_step__a_replan_that_fails_its_checks_is_not_uploaded_and_the_mission_fl
 
 
 def test_step__no_route_in_time_takes_the_safe_action_climbs_when_braking_is_in_the_path_then_resumes():
+    import dataclasses
+
     planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT))
-    d = flying(planner)
+    d = flying(planner, dataclasses.replace(PARAMS, avoidance=dataclasses.replace(
+        PARAMS.avoidance, safe_actions=("brake", "climb", "descend"))))
     acts = d.step(5.0, state(50.0, mission_seq=3), [head_on(5.0, x=700.0)])  # conflict in 13 s < 15 s
     (act,) = [a for a in acts if isinstance(a, SafeAction)]
     # braking on the route: the intruder flies along it into the stopped copter; 30 m up it passes
@@ -294,3 +297,19 @@ def test_step__an_initial_plan_that_fails_its_checks_is_not_uploaded():
     assert d.step(2.5, state(0.0), []) == [] and len(planner.initial_calls) == 2
     acts = d.step(3.0, state(0.0), [])
     assert [a.reason for a in acts] == ["initial"]
+
+
+def test_step__sidestep_when_neither_braking_nor_climbing_gets_clear_of_a_tall_protected_volume():
+    import dataclasses
+
+    params = dataclasses.replace(PARAMS, avoidance=dataclasses.replace(
+        PARAMS.avoidance, safe_actions=("brake", "sidestep", "climb")))
+    d = flying(FakePlanner(initial=lambda t: candidate(t, STRAIGHT)), params)
+    # a head-on intruder as its protected cylinder: 100 m radius, +-100 m: braking on its track and
+    # a 30 m climb both stay inside it; stepping 115.5 m off its track (north, the vehicle's side) does not
+    tall = MovingObstacle(id="adsb:TALL", x_m=700.0, y_m=-5.0, z_m=100.0, vx_m_s=-40.0, vy_m_s=0.0,
+                          radius_m=100.0, height_m=200.0, t0_s=5.0)
+    acts = d.step(5.0, state(50.0, mission_seq=3), [tall])
+    (act,) = [a for a in acts if isinstance(a, SafeAction)]
+    assert act.kind == "sidestep"
+    assert act.offset_ne_m == pytest.approx((115.5, 0.0)) and act.target_xyz_m == pytest.approx((50.0, 115.5, 100.0))
