@@ -343,13 +343,14 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
                           float(profile.air.min_agl_m), terrain_ok)
     else:
         use_void = veh.void_policy == "unknown"
-        jac = surf.grid_jacobian(terrain)
+        jac = surf.grid_jacobian(terrain).astype(np.float32)  # (n, 4): float32 halves the largest temporary
         gentle = _gentle_cells(surf, uu, vv, min(_tan(veh.max_slope_deg), _tan(veh.max_cross_slope_deg)),
                                use_void, reach_px=float(np.max(np.abs(jac))) * res * math.sqrt(2) / 2)
         bk.ground_terrain_ok(surf.raster.heights_m, surf.raster.void_mask, use_void, uu, vv,
                              jac, gentle, ny, nx, dirs_c, _opposites(dirs), res, GROUND_STEP_PX,
                              math.tan(math.radians(veh.min_slope_deg)), _tan(veh.max_slope_deg),
                              _tan(veh.max_cross_slope_deg), terrain_ok)
+        del jac, gentle
     if occupancy is not None:
         rr, cc = np.divmod(np.arange(ny * nx), nx)
         xs, ys = terrain.cell_center_xy(rr, cc)
