@@ -46,6 +46,7 @@ class Runner:
         self.dry_run = dry_run  #: ``client`` writes nothing (a DryRunClient): uploads are recorded, not sent
         self._trigger_wall: float | None = None  #: wall time of the tick that started the pending re-plan
         self._requested = 0  #: the daemon's re-plan requests seen so far
+        self.on_message: list[Callable[[object], None]] = []  #: called with every message the pump receives
         self.link = link
         self.client = client
         self.table = table
@@ -68,7 +69,10 @@ class Runner:
         worker = getattr(self.daemon, "worker", None)
         was_busy = bool(getattr(worker, "busy", False))
         while True:
-            self.link.recv(max(0.0, min(0.02 if was_busy else 0.05, end - self.wall())))
+            msg = self.link.recv(max(0.0, min(0.02 if was_busy else 0.05, end - self.wall())))
+            if msg is not None:
+                for fn in self.on_message:
+                    fn(msg)
             self._ingest()
             if self.wall() >= end or (was_busy and not getattr(worker, "busy", False)):
                 return
@@ -115,7 +119,7 @@ class Runner:
         by the action's ``dz_m`` from where the vehicle is."""
         kind = getattr(a, "kind", "resume")
         mode = {"brake": "BRAKE", "loiter": "LOITER", "hold": "HOLD", "rtl": "RTL", "land": "LAND",
-                "climb": "GUIDED", "descend": "GUIDED", "resume": "AUTO"}.get(kind, "BRAKE")
+                "climb": "GUIDED", "descend": "GUIDED", "sidestep": "GUIDED", "resume": "AUTO"}.get(kind, "BRAKE")
         result = "dry_run"
         if not self.dry_run:
             is_air = getattr(getattr(self.daemon, "p", None), "is_air", None)
@@ -123,8 +127,8 @@ class Runner:
                 try:
                     self.vehicle.set_mode(m, is_air=is_air)
                     result, mode = "accepted", m
-                    if m == "GUIDED" and getattr(a, "dz_m", 0.0):
-                        self._goto_dz(float(a.dz_m))
+                    if m == "GUIDED" and (getattr(a, "dz_m", 0.0) or getattr(a, "offset_ne_m", None)):
+                        self._goto_dz(float(a.dz_m), getattr(a, "offset_ne_m", None) or (0.0, 0.0))
                     break
                 except LinkError as exc:
                     if "connection closed" in str(exc):
@@ -132,15 +136,21 @@ class Runner:
                     result = f"refused: {exc}"
         self.events("action", action=kind, mode=mode, reason=getattr(a, "reason", ""), result=result)
 
-    def _goto_dz(self, dz_m: float) -> None:
-        """GUIDED position target: the current lat/lon, ``dz_m`` above (below) the current altitude
+    def _goto_dz(self, dz_m: float, offset_ne_m: tuple[float, float] = (0.0, 0.0)) -> None:
+        """GUIDED position target: ``offset_ne_m`` (north, east; a sidestep of some 100 m, flat-earth
+        offset) from the current lat/lon, ``dz_m`` above (below) the current altitude
         (MAV_FRAME_GLOBAL_INT = AMSL; type mask: position only)."""
+        import math
+
         s = self.link.telemetry.state
         if s.lat_deg is None or s.alt_amsl_m is None:
             return
+        dn, de = offset_ne_m
+        lat = s.lat_deg + dn / 111_320.0
+        lon = s.lon_deg + de / (111_320.0 * max(math.cos(math.radians(s.lat_deg)), 1e-6))
         self.link.send(mavlink.MAVLink_set_position_target_global_int_message(
             0, self.link.target_system, self.link.target_component, 5, 0b0000_1111_1111_1000,
-            int(round(s.lat_deg * 1e7)), int(round(s.lon_deg * 1e7)), float(s.alt_amsl_m + dz_m),
+            int(round(lat * 1e7)), int(round(lon * 1e7)), float(s.alt_amsl_m + dz_m),
             0, 0, 0, 0, 0, 0, 0, 0))
 
     def _carry_out(self, a) -> None:

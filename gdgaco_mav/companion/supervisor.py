@@ -174,6 +174,7 @@ class CompanionService:
         self.planner: Any = None
         self.calibrator: EnergyCalibrator | None = None
         self.frame: Any = None
+        self._own_icao: int | None = None
         self.profile: Any = None
         self.gcs: GcsNotifier | None = None
         self._last_position_s = -math.inf
@@ -223,6 +224,7 @@ class CompanionService:
                     link.close()
                     raise
                 link.request_streams()
+                self._ask_own_icao(link)
                 s = link.telemetry.state
                 self.events("connected", autopilot=AUTOPILOT_NAMES.get(s.autopilot, str(s.autopilot)),
                             vehicle=s.vehicle_type, system=link.target_system, url=self.o.connect, mode=s.mode,
@@ -239,6 +241,34 @@ class CompanionService:
                 self.events("reconnect", state="waiting", attempt=backoff.attempt, delay_s=delay, error=str(exc))
                 self.stop.wait(delay)
         return None
+
+    def _ask_own_icao(self, link) -> None:
+        """PARAM_REQUEST_READ ADSB_ICAO_ID (the vehicle's own ADS-B address is never a threat); the
+        answer is taken by :meth:`_on_message` whenever it comes (an autopilot without it stays silent)."""
+        if not self.cfg.traffic.own_icao_from_autopilot:
+            return
+        from gdgaco_mav.link.mavlink import mavlink
+        from gdgaco_mav.link.traffic_decode import ICAO_PARAM
+
+        link.send(mavlink.MAVLink_param_request_read_message(link.target_system, link.target_component,
+                                                             ICAO_PARAM.encode("ascii"), -1))
+
+    def _on_message(self, msg) -> None:
+        if msg.get_type() != "PARAM_VALUE":
+            return
+        from gdgaco_mav.link.traffic_decode import ICAO_PARAM, own_icao_from_param
+
+        pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode("ascii", "ignore")
+        if pid.rstrip("\x00") != ICAO_PARAM:
+            return
+        icao = own_icao_from_param(float(msg.param_value))
+        if icao is None or icao == self._own_icao:
+            return
+        self._own_icao = icao
+        log.info("own ship: ICAO %06X (autopilot %s)", icao, ICAO_PARAM)
+        table = getattr(self.runner, "table", None)
+        if table is not None:
+            table.add_own_icao(icao)
 
     # --- set-up --------------------------------------------------------------------------
     def _intent(self) -> Intent:
@@ -321,8 +351,11 @@ class CompanionService:
         self.frame = frame
         self.terrain = terrain
         self.runner.daemon = daemon
-        # [traffic] settings, home altitude, own ship (config and the autopilot's ADSB_ICAO_ID)
-        self.runner.table = traffic_table(frame, self.cfg, home_alt_amsl_m=s.home_alt_amsl_m, link=self.link)
+        # [traffic] settings, home altitude, own ship (config, and the autopilot's ADSB_ICAO_ID: asked
+        # for at connect, taken when its PARAM_VALUE arrives, so the start does not wait a second for it)
+        self.runner.table = traffic_table(frame, self.cfg, home_alt_amsl_m=s.home_alt_amsl_m, link=None)
+        if self._own_icao is not None:
+            self.runner.table.add_own_icao(self._own_icao)
         if self.o.energy_calibration:
             self.calibrator = EnergyCalibrator(profile, forgetting=self.o.energy_forgetting,
                                                min_samples=self.o.energy_min_samples)
@@ -340,6 +373,7 @@ class CompanionService:
         self._attach(link)
         self.runner = Runner(None, link, self._client(link), None, clock=self.clock, wall_clock=self.wall,
                              tick_s=o.tick_s, events=self.events, dry_run=o.dry_run)
+        self.runner.on_message.append(self._on_message)
         self.runner.wait_position(timeout_s=max(o.heartbeat_timeout_s, 30.0))
         s = link.telemetry.state
         self.events("position", lat_deg=s.lat_deg, lon_deg=s.lon_deg, alt_amsl_m=s.alt_amsl_m, rel_alt_m=s.rel_alt_m,
