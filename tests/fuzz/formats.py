@@ -17,9 +17,11 @@ scenarios, config and DEM crop), the starting points of mutation.
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import math
 import os
+import shutil
 import signal
 import tempfile
 from collections.abc import Callable
@@ -35,6 +37,7 @@ REPO = Path(__file__).resolve().parents[2]
 HANG_S = 60
 
 _SCRATCH = Path(tempfile.mkdtemp(prefix="gdgaco-fuzz-"))
+atexit.register(shutil.rmtree, _SCRATCH, ignore_errors=True)
 
 
 class PromiseBroken(AssertionError):
