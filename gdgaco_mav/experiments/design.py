@@ -10,21 +10,21 @@ from gdgaco_mav.errors import UsageError
 from gdgaco_mav.experiments.runs import ALGORITHMS, SWEEPABLE, Task
 from gdgaco_mav.sim.scenario import Scenario
 
-#: where ``--scenario NAME`` looks (NAME.toml)
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "config" / "scenarios"
 #: ``--scenario paper``: the six scenarios of the paper's §4
 PAPER = ("paper-1", "paper-2", "paper-3", "paper-1-varying", "paper-2-varying", "paper-3-varying")
 
 
 def resolve_scenarios(spec: str) -> list[Path]:
-    """``paper``, or comma-separated names (``config/scenarios/NAME.toml``) or files."""
+    """``paper``, or comma-separated names (the shipped ``config/scenarios/NAME.toml``) or files."""
+    from gdgaco_mav.config import shipped_dir
+
     out = []
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
         names = PAPER if item == "paper" else (item,)
         for name in names:
             p = Path(name)
             if not p.suffix:
-                p = SCENARIO_DIR / f"{name}.toml"
+                p = shipped_dir() / "scenarios" / f"{name}.toml"
             if not p.is_file():
                 raise UsageError(f"--scenario: no scenario {name!r} (no file {p})")
             out.append(p)
