@@ -112,6 +112,9 @@ class MissionTransferError(LinkError):
 
 #: exit code of an unexpected exception (a bug)
 EXIT_BUG = 1
+#: exit code of a daemon that stopped (``--max-time``) with its mission on the vehicle not yet DONE:
+#: nothing failed, the job is unfinished
+EXIT_UNFINISHED = 5
 
 
 def user_message(exc: BaseException, command: str) -> tuple[str, int]:

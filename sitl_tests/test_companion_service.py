@@ -16,6 +16,7 @@ import pytest
 
 from gdgaco_mav.cli import main
 from gdgaco_mav.config import load_vehicle
+from gdgaco_mav.errors import EXIT_UNFINISHED
 from gdgaco_mav.link.client import MissionClient
 from gdgaco_mav.link.connection import MavlinkLink
 from gdgaco_mav.mission.build import build_mission
@@ -75,7 +76,7 @@ def test_dry_run__plans_checks_and_records_but_writes_nothing_to_the_vehicle(tmp
         # the vehicle: no mission transfer started, no STATUSTEXT, nothing stored
         assert ap.received.get("MISSION_COUNT", 0) == 0 and ap.received.get("STATUSTEXT", 0) == 0
         assert ap.call(lambda core: core.mission.count) <= 1  # at most ArduPilot's home item
-        assert code == 1  # max-time (never DONE: nothing flew)
+        assert code == EXIT_UNFINISHED  # max-time (never DONE: nothing flew)
     finally:
         ap.stop()
 
@@ -105,7 +106,7 @@ def test_goal_from_mission__the_operators_waypoints_become_via_points_of_the_pla
 
         for via in intent["via"]:  # the route passes through each via point (planner cell: 90 m)
             assert min(near(via, r) for r in route) ** 0.5 < 135.0
-        assert code == 1
+        assert code == EXIT_UNFINISHED
     finally:
         ap.stop()
 

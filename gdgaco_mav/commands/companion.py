@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     from gdgaco_mav.companion.service import StateDir, StopFlag, VehicleLock, default_state_dir
     from gdgaco_mav.companion.supervisor import CompanionService
     from gdgaco_mav.config import load_config
-    from gdgaco_mav.errors import NoPathError
+    from gdgaco_mav.errors import EXIT_UNFINISHED, NoPathError
 
     cfg = with_traffic_args(load_config(args.config), args)
     opts = options(args, cfg)
@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     r = svc.runner
     if d is None:
         print(f"companion: stopped ({svc.stop_reason}) before a plan", file=sys.stderr)
-        return 1
+        return 0 if svc.stop_reason.startswith("signal") else EXIT_UNFINISHED
     c = d.counters
     print(f"companion: {d.state.value}, {r.uploads} uploads ({c.replans_uploaded} re-plans uploaded, "
           f"{c.replans_rejected} rejected, {c.uploads_failed} failed uploads)"
@@ -163,4 +163,4 @@ def run(args: argparse.Namespace) -> int:
         raise NoPathError(f"no mission uploaded: {why}", reason="no_mission")
     if svc.stop_reason.startswith("signal"):
         return 0
-    return 0 if d.state.value == "done" else 1
+    return 0 if d.state.value == "done" else EXIT_UNFINISHED
