@@ -58,11 +58,11 @@ missions: $(STAMP)
 	@mkdir -p missions
 	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/srtm3/N50E009.hgt --start 50.30,9.20 --goal 50.36,9.32 \
 	  --vehicle ugv --out missions/ugv_spessart.waypoints --report missions/ugv_spessart.json --plot missions/ugv_spessart.png
-	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/srtm3/N44W072.hgt --start 44.22,-71.40 --goal 44.30,-71.25 \
+	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/srtm3/N44W072.hgt --start 44.22,-71.40 --goal 44.27,-71.30 \
 	  --vehicle copter --out missions/copter_white_mountains.plan --report missions/copter_white_mountains.json \
 	  --plot missions/copter_white_mountains.png
-	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/urban/tud-dsm-5m.tif --start 51.991717,4.367881 --goal 52.005017,4.390014 \
-	  --vehicle ugv --margin 5000 --out missions/urban_delft_ugv.waypoints --report missions/urban_delft_ugv.json \
+	$(BIN)/gdgaco-mav plan --dem $(SHARED_DATA)/urban/tud-dsm-5m.tif --start 51.999295,4.386931 --goal 52.002979,4.388679 \
+	  --vehicle ugv --margin 1000 --out missions/urban_delft_ugv.waypoints --report missions/urban_delft_ugv.json \
 	  --plot missions/urban_delft_ugv.png
 	$(BIN)/gdgaco-mav plan --dem gdgaco_mav/data/taunus_srtm3_N50E008_crop.tif --start 50.10,8.50 --goal 50.06,8.60 \
 	  --vehicle ugv --obstacles missions/obstacles_taunus.toml --out missions/ugv_taunus_obstacles.waypoints \

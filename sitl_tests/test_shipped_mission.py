@@ -1,7 +1,7 @@
 """A shipped planner mission, uploaded with ``gdgaco-mav upload`` and flown on the fake over its terrain.
 
-``missions/copter_white_mountains.plan`` (GDGACO over SRTM3 N44W072, 30 waypoints, 15.7 km,
-planned >= 20.9 m above the terrain along every segment, 436 kJ) is uploaded with the command,
+``missions/copter_white_mountains.plan`` (GDGACO over SRTM3 N44W072, 17 waypoints, 10.1 km,
+planned >= 22.0 m above the source raster along every segment, 290 kJ = 78 % of the battery) is uploaded with the command,
 downloaded with the command, then flown by the fake autopilot over the same tile at 200x. The
 truth file says how high above the real terrain it really flew and how much energy it used.
 """
@@ -62,7 +62,7 @@ def test_shipped_copter_mission__uploads_with_the_command_and_flies_above_the_te
     min_agl = min(r["agl_m"] for r in cruise)
     # the fake flies the straight segments between the planned altitudes, over the same tile
     # the planner used: it stays (almost) as high above the terrain as the report promises
-    assert min_agl >= report["min_agl_m"] - 2.5, min_agl  # measured 19.5 m vs 20.9 m planned
+    assert min_agl >= report["min_agl_m"] - 2.5, min_agl  # measured 31.2 m on the fake's terrain vs 22.0 m reported on the source raster
     energy = cruise[-1]["energy_used_j"] - cruise[0]["energy_used_j"]
-    # same power model, same straight segments: the planner's estimate holds (431 kJ after the climb, 436 kJ planned)
+    # same power model, same straight segments: the planner's estimate holds (284 kJ after the climb, 290 kJ planned)
     assert abs(energy - report["energy_j"]) / report["energy_j"] < 0.05, (energy, report["energy_j"])
