@@ -333,8 +333,8 @@ class Daemon:
             assert rest is not None
             rest_p, rest_t = rest[0].copy(), rest[1].copy()
 
-            def job(term: Termination) -> tuple:
-                return tuple(planner.replan(now_s, pos.copy(), rest_p, rest_t, tracks, termination=term))
+            def job(term: Termination) -> Sequence:  # a lazy sequence stays lazy (worker.LazyCandidates)
+                return planner.replan(now_s, pos.copy(), rest_p, rest_t, tracks, termination=term)
         self.counters.replans_requested += kind == "replan"
         self.worker.submit(req, job)
 
@@ -393,6 +393,7 @@ class Daemon:
         # 2. an answer from the worker: check against the traffic of now, upload the first that passes
         if answer is not None and not self._upload_outstanding:
             self.counters.plan_time_s.append(now_s - answer.request.t_s)
+            why = ""
             for c in answer.candidates:
                 why = self.check(c, now_s, pos, sensed, vs)
                 self._emit("check", ok=not why, reason=why or "passed")
@@ -400,7 +401,10 @@ class Daemon:
                     self._resume_after_upload = self.action is not None
                     return out + self._upload(now_s, c, "replan")
                 log.info("t=%.1f s: re-plan candidate rejected: %s", now_s, why)
-            if answer.request.kind == "replan":
+            if answer.more is not None:  # the fallback candidate: the worker builds it (off this tick)
+                self._request = answer.request  # the same request: same age limit, same threats
+                self.worker.submit(answer.request, answer.more)
+            elif answer.request.kind == "replan":
                 self.counters.replans_rejected += 1
                 reason = answer.error or ("no route from the planner" if not answer.candidates else why)
                 log.warning("t=%.1f s: re-plan around %s not uploaded: %s", now_s, ", ".join(answer.request.threat_ids),

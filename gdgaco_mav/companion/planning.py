@@ -10,12 +10,14 @@ previous pheromone, adopted only if it passes its own conflict check). Pure comp
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Sequence
 
 import numpy as np
 
 from gdgaco_mav.companion.daemon import Candidate
+from gdgaco_mav.companion.worker import LazyCandidates
 from gdgaco_mav.config import PlannerParams, ThreatParams, VehicleProfile
 from gdgaco_mav.geo.terrain import Terrain
 from gdgaco_mav.mission.build import altitude_in_frame, build_mission, wire_alt_m
@@ -78,9 +80,11 @@ class RoutePlanner:
         return self.candidate(now_s, position_xyz, np.asarray(res.xyz_m, dtype=float), tracks)
 
     def replan(self, now_s: float, position_xyz: np.ndarray, remaining_xyz_m: np.ndarray, remaining_t_s: np.ndarray,
-               tracks: Sequence[MovingObstacle], *, termination: Termination | None = None) -> list[Candidate]:
+               tracks: Sequence[MovingObstacle], *, termination: Termination | None = None) -> Sequence[Candidate]:
         """Candidates for the adopted re-plan, best first: its waypoints shortcut, then every turn
-        point kept (closer to the path the conflict check passed). Empty when none was adopted."""
+        point kept (closer to the path the conflict check passed). Empty when none was adopted.
+        A :class:`~gdgaco_mav.companion.worker.LazyCandidates`: each is built when first reached
+        (the keep-every-turn fallback only when the shortcut one is rejected)."""
         if self.problem is None:
             c = self.initial(now_s, position_xyz, tracks, termination=termination)
             return [] if c is None else [c]
@@ -99,8 +103,9 @@ class RoutePlanner:
         self.result = out.result
         log.info("re-plan: margin %.1f m (was %.1f m), %.3f s planning", out.margin_m, out.current_margin_m,
                  out.plan_time_s)
-        found = (self.candidate(now_s, position_xyz, out.route_xyz_m, tracks, shortcut=s) for s in (True, False))
-        return [c for c in found if c is not None]
+        route = out.route_xyz_m
+        return LazyCandidates(  # the fallback is built only if the daemon rejects the first
+            functools.partial(self.candidate, now_s, position_xyz, route, tracks, shortcut=s) for s in (True, False))
 
     def candidate(self, now_s: float, position_xyz: np.ndarray, path_xyz_m: np.ndarray,
                   tracks: Sequence[MovingObstacle], *, shortcut: bool = True) -> Candidate | None:

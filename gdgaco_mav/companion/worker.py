@@ -11,14 +11,20 @@ heartbeats and threat assessment go on meanwhile.
 * :class:`InlineWorker` — the simulation's: the request is computed when posted and answered at
   the next poll, in simulated time, so runs depend on the seed only (no thread, no wall clock).
 
-A job is a callable ``job(termination) -> answer``; the daemon builds it from its planner.
+A job is a callable ``job(termination) -> candidates``; the daemon builds it from its planner.
+When the job returns a :class:`LazyCandidates` (the planner's re-plan does), only its best
+candidate is built with the answer; a :class:`ThreadWorker` answers with it and with ``more``, the
+job that builds the next one, which the daemon posts back to the worker only if it rejects the
+first (so the fallback is never built on the daemon's tick, nor at all when the first passes). The
+:class:`InlineWorker` hands the lazy sequence itself to the daemon (built as it is iterated, in
+simulated time: the same candidates in the same order as an eager list).
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,11 +49,87 @@ class PlanRequest:
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class PlanAnswer:
     request: PlanRequest
-    candidates: tuple[Any, ...]  #: best first; empty: no route
+    candidates: Sequence[Any]  #: best first; empty: no route (beyond ``more``)
     error: str = ""
+    more: "Job | None" = None  #: builds the next candidates (post it with the same request); None: no more
 
 
-Job = Callable[[Termination], tuple[Any, ...]]
+Job = Callable[[Termination], Sequence[Any]]
+
+
+class LazyCandidates(Sequence):
+    """Candidates best first, each built only when asked for: the daemon checks the first, and the
+    next (the fallback) is built only if the one before it was rejected.
+
+    ``makers``: callables, best first, each returning a candidate or None (no candidate: skipped).
+    Iteration and indexing build what they reach (and keep it); ``len`` builds them all.
+    :attr:`ready` is what is built so far, :attr:`pending` whether makers are left, and
+    :meth:`rest` the candidates not yet built (for the worker to build off the daemon's tick)."""
+
+    def __init__(self, makers: Iterable[Callable[[], Any]]) -> None:
+        self._makers = list(makers)
+        self._built: list[Any] = []
+        self.error = ""  #: the last maker's failure (it counts as no candidate)
+
+    def _build_next(self) -> bool:
+        while self._makers:
+            try:
+                c = self._makers.pop(0)()
+            except Exception as exc:  # a planner failure is "no candidate", never a crash of the loop
+                log.exception("building a candidate failed")
+                self.error, c = str(exc), None
+            if c is not None:
+                self._built.append(c)
+                return True
+        return False
+
+    @property
+    def ready(self) -> tuple[Any, ...]:
+        return tuple(self._built)
+
+    @property
+    def pending(self) -> bool:
+        return bool(self._makers)
+
+    def rest(self) -> "LazyCandidates":
+        """The candidates not built yet (this sequence's makers move there)."""
+        out, self._makers = LazyCandidates(self._makers), []
+        return out
+
+    def __iter__(self) -> Iterator[Any]:
+        k = 0
+        while k < len(self._built) or self._build_next():
+            yield self._built[k]
+            k += 1
+
+    def __getitem__(self, k):
+        if isinstance(k, slice) or k < 0:
+            return tuple(self)[k]
+        while k >= len(self._built) and self._build_next():
+            pass
+        return self._built[k]
+
+    def __len__(self) -> int:
+        while self._build_next():
+            pass
+        return len(self._built)
+
+    def __bool__(self) -> bool:
+        return bool(self._built) or self._build_next()
+
+    def __repr__(self) -> str:
+        return f"LazyCandidates({len(self._built)} built, {len(self._makers)} to build)"
+
+
+def _answer(request: PlanRequest, got: Any) -> "PlanAnswer":
+    """The answer to ``request`` from what its job returned, built in the worker: a lazy sequence
+    has its first candidate built here; the rest go into ``more`` (built by the worker on demand)."""
+    if isinstance(got, LazyCandidates):
+        bool(got)  # the best candidate, built here (off the daemon's tick)
+        rest = got.rest() if got.pending else None
+        more = None if rest is None else (lambda term: rest)
+        return PlanAnswer(request=request, candidates=got.ready, more=more, error="" if got.ready else got.error)
+    return PlanAnswer(request=request, candidates=tuple(got))
 
 
 class InlineWorker:
@@ -59,7 +141,9 @@ class InlineWorker:
 
     def submit(self, request: PlanRequest, job: Job) -> None:
         try:
-            self._answer = PlanAnswer(request=request, candidates=tuple(job(Termination.never())))
+            got = job(Termination.never())  # a lazy sequence stays lazy: built as the daemon iterates it
+            self._answer = PlanAnswer(request=request,
+                                      candidates=got if isinstance(got, LazyCandidates) else tuple(got))
         except Exception as exc:  # a planner failure is an answer ("no route"), never a crash of the loop
             log.exception("planning request %d failed", request.id)
             self._answer = PlanAnswer(request=request, candidates=(), error=str(exc))
@@ -102,7 +186,7 @@ class ThreadWorker:
 
         def run() -> None:
             try:
-                answer = PlanAnswer(request=request, candidates=tuple(job(term)))
+                answer = _answer(request, job(term))
             except Exception as exc:
                 log.exception("planning request %d failed", request.id)
                 answer = PlanAnswer(request=request, candidates=(), error=str(exc))

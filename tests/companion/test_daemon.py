@@ -313,3 +313,69 @@ def test_step__sidestep_when_neither_braking_nor_climbing_gets_clear_of_a_tall_p
     (act,) = [a for a in acts if isinstance(a, SafeAction)]
     assert act.kind == "sidestep"
     assert act.offset_ne_m == pytest.approx((115.5, 0.0)) and act.target_xyz_m == pytest.approx((50.0, 115.5, 100.0))
+
+
+def _answer_of(d: Daemon, now_s: float, vs: VehicleState, tracks) -> list:
+    """Ticks (same clock reading) until the thread worker's answer is taken; the actions of that tick."""
+    import time
+
+    for _ in range(300):
+        if not d.worker.busy:
+            return d.step(now_s, vs, tracks)
+        time.sleep(0.01)
+    raise AssertionError("the worker did not answer")
+
+
+@pytest.mark.parametrize("first_ok", [True, False])
+def test_step__the_fallback_candidate_is_built_by_the_worker_only_when_the_first_is_rejected(first_ok):
+    from gdgaco_mav.companion.worker import LazyCandidates
+
+    built: list[str] = []
+
+    def make(name, points, ok):
+        def build():
+            built.append(name)
+            return candidate(5.0, points, clearance_ok=ok, tag=0.1 if name == "shortcut" else 0.2)
+        return build
+
+    detour = [(50, 0, 100)] + DETOUR[1:]
+    planner = FakePlanner(initial=lambda t: candidate(t, STRAIGHT), replans=[lambda t: LazyCandidates(
+        [make("shortcut", detour, first_ok), make("every turn", detour, True)])])
+    d = flying(planner)
+    d.worker = ThreadWorker()
+    try:
+        assert d.step(5.0, state(50.0, mission_seq=3), [head_on(5.0)]) == []
+        acts = _answer_of(d, 5.2, state(52.0, mission_seq=3), [head_on(5.2, x=1490.0)])
+        if first_ok:  # the first passes: the fallback is never built
+            assert [a.reason for a in acts] == ["replan"] and built == ["shortcut"]
+            assert acts[0].mission.items[3].x == round((50.0 + 1e-4 + 0.1) * 1e7)
+            return
+        # rejected: no upload on this tick, the fallback is being built by the worker, no new request
+        assert acts == [] and d.counters.replans_rejected == 0 and d.state == DaemonState.REPLANNING
+        assert built[0] == "shortcut" and len(planner.replan_calls) == 1
+        acts = _answer_of(d, 5.4, state(54.0, mission_seq=3), [head_on(5.4, x=1480.0)])
+        assert built == ["shortcut", "every turn"] and [a.reason for a in acts] == ["replan"]
+        assert acts[0].mission.items[3].x == round((50.0 + 1e-4 + 0.2) * 1e7)
+        assert len(planner.replan_calls) == 1
+    finally:
+        d.worker.close()
+
+
+def test_lazy_candidates__build_on_demand_skip_none_and_hand_on_the_rest():
+    from gdgaco_mav.companion.worker import LazyCandidates
+
+    calls: list[int] = []
+
+    def mk(k, value):
+        return lambda: (calls.append(k), value)[1]
+
+    lc = LazyCandidates([mk(0, None), mk(1, "a"), mk(2, "b"), mk(3, "c")])
+    assert calls == [] and lc and lc[0] == "a" and calls == [0, 1]
+    rest = lc.rest()
+    assert lc.ready == ("a",) and not lc.pending and list(lc) == ["a"]
+    assert list(rest) == ["b", "c"] and calls == [0, 1, 2, 3] and len(rest) == 2
+
+    def boom():
+        raise RuntimeError("no waypoints")
+    bad = LazyCandidates([boom])
+    assert not bad and bad.error == "no waypoints"
