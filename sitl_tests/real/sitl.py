@@ -80,6 +80,11 @@ class Monitor:
                 if time.time() > end:
                     raise
                 time.sleep(0.2)
+        def closed() -> None:  # pymavlink prints and retries forever on EOF: end the monitor instead
+            raise ConnectionError("SITL closed the monitor connection")
+
+        self.conn.handle_eof = closed
+        self.conn.handle_disconnect = closed
         self.conn.wait_heartbeat(timeout=timeout_s)
         for mid, hz in ((33, self.rate_hz), (242, 1.0), (42, 2.0), (246, 2.0)):
             self.conn.mav.command_long_send(1, 1, 511, 0, mid, 1e6 / hz, 0, 0, 0, 0, 0)
