@@ -48,6 +48,8 @@ def fly_companion(sitl: RealSitl, capsys, dem: Dem, *, vehicle: str, goal: tuple
                   max_time_s: float = 150.0, extra: tuple[str, ...] = ()) -> Flight:
     """``gdgaco-mav companion --arm-and-start`` from start to its end; what SITL reported meanwhile."""
     mon = sitl.monitor
+    mon.reset_battery()
+    time.sleep(0.5)
     t0 = time.time()
     code = main(["companion", "--connect", sitl.product_url, "--dem", str(DEM_PATH), "--goal", f"{goal[0]},{goal[1]}",
                  "--vehicle", vehicle, "--arm-and-start", "--max-time", f"{max_time_s:g}", "--margin", "600",

@@ -128,6 +128,12 @@ class Monitor:
                 elif kind == "ADSB_VEHICLE":
                     self.adsb.append((now, m))
 
+    def reset_battery(self) -> None:
+        """MAV_CMD_BATTERY_RESET (all monitors, 100 %): a module's earlier flights must not leave the
+        next test a battery the daemon rightly refuses to fly on (its energy check reads
+        BATTERY_STATUS.battery_remaining)."""
+        self.conn.mav.command_long_send(1, 1, 42651, 0, 0xFFFF, 100, 0, 0, 0, 0, 0)
+
     def mark(self) -> int:
         """Index of the next position sample (to slice what happened after this call)."""
         with self._lock:
