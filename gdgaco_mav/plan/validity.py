@@ -229,18 +229,30 @@ class ValidityChecker:
         samples; copter 3-D length and the multirotor model."""
         veh = self.profile.vehicle
         if self.air:
-            a = self.profile.air
             dz = float(seg.z[-1] - seg.z[0])
-            e = multirotor_edge_energy_j(seg.horizontal_m, dz, speed_m_s=veh.cruise_speed_m_s,
-                                         climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s,
-                                         mass_kg=veh.mass_kg, params=self.profile.multirotor_energy)
-            return math.hypot(seg.horizontal_m, dz), float(e)
+            return math.hypot(seg.horizontal_m, dz), float(self._air_energy_j(seg.horizontal_m, dz))
         ds = seg.horizontal_m / (seg.x.size - 1)
         dh = np.diff(seg.ground)
         pieces = np.hypot(ds, dh)
         e = ground_edge_energy_j(pieces, np.arctan2(dh, ds), speed_m_s=veh.cruise_speed_m_s, mass_kg=veh.mass_kg,
                                  params=self.profile.ground_energy)
         return float(np.sum(pieces)), float(np.sum(e))
+
+    def _air_energy_j(self, horizontal_m, dz_m):
+        veh, a = self.profile.vehicle, self.profile.air
+        return multirotor_edge_energy_j(horizontal_m, dz_m, speed_m_s=veh.cruise_speed_m_s,
+                                        climb_rate_m_s=a.climb_rate_m_s, descent_rate_m_s=a.descent_rate_m_s,
+                                        mass_kg=veh.mass_kg, params=self.profile.multirotor_energy)
+
+    def polyline_energy_j(self, xyz_m: np.ndarray) -> np.ndarray:
+        """Energy of each straight piece of a polyline, as :meth:`energy_j` of its :meth:`segment`:
+        a copter's model needs only the ends (nothing sampled, all pieces at once); a UGV's
+        integrates the terrain samples of each piece."""
+        pts = np.asarray(xyz_m, dtype=float)
+        if self.air:
+            d = np.diff(pts, axis=0)
+            return np.asarray(self._air_energy_j(np.hypot(d[:, 0], d[:, 1]), d[:, 2]), dtype=float)
+        return np.array([self.energy_j(self.segment(pts[k - 1], pts[k], 0.0))[1] for k in range(1, len(pts))])
 
     # -- a timed route ---------------------------------------------------------------------
     def check_route(self, xyz_m: np.ndarray, *, start_time_s: float | None = None) -> RouteCheck:

@@ -137,9 +137,8 @@ def path_to_waypoints(xyz_m: np.ndarray, *, terrain: Terrain, profile: VehiclePr
     # cumulative energy along the planner's own polyline (vertex by vertex), so that a shortcut
     # is taken only when it costs no more energy than the stretch of path it replaces
     e_cum = np.zeros(pts.shape[0])
-    if shortcut:
-        for n in range(1, pts.shape[0]):
-            e_cum[n] = e_cum[n - 1] + chk.energy_j(chk.segment(pts[n - 1], pts[n], 0.0))[1]
+    if shortcut and pts.shape[0] > 1:
+        e_cum[1:] = np.cumsum(chk.polyline_energy_j(pts))
 
     # greedy line-of-sight shortcuts over the turn points; a merged straight run that is not
     # itself valid (a copter's straight line cutting a hill the path followed) is split back
