@@ -83,7 +83,7 @@ def threat_to_ack(trials: int, margin_m: float) -> dict:
                           arm_and_start=True, statustext=False, energy_calibration=False, position_interval_s=1e9)
     events = EventLog(tmp / "events.jsonl")
     got: list[dict] = []
-    events.add_listener(lambda r: got.append(r) if r["event"] in ("replan", "upload", "plan") else None)
+    events.add_listener(lambda r: got.append(r) if r["event"] in ("replan", "upload", "plan", "threat") else None)
 
     class Bench(CompanionService):
         synthetic: list = []
@@ -146,12 +146,31 @@ def threat_to_ack(trials: int, margin_m: float) -> dict:
         events.close()
         stop(proc)
     ack = [r["trigger_to_ack_s"] for r in got if r["event"] == "replan"]
+    # where the time goes, per re-plan: the first threat event after the last re-plan (the tick that
+    # asked) -> the re-plan's plan event (the worker: colony, waypoints, mission) -> the replan event
+    # (check on the tick, upload, ACK); the colony's own plan_time_s
+    worker, colony, tail = [], [], []
+    threat_t = plan_r = None
+    for r in got:
+        if r["event"] == "threat" and threat_t is None:
+            threat_t = r["t"]
+        elif r["event"] == "plan" and r.get("kind") == "replan" and threat_t is not None:
+            plan_r = r
+        elif r["event"] == "replan":
+            if threat_t is not None and plan_r is not None:
+                worker.append(plan_r["t"] - threat_t)
+                colony.append(plan_r.get("plan_time_s") or 0.0)
+                tail.append(r["t"] - plan_r["t"])
+            threat_t = plan_r = None
     ups = [r for r in got if r["event"] == "upload" and r["reason"] != "initial"]
     shape = svc.terrain.elevation_m.shape
     return dict(window=f"{shape[0]}x{shape[1]} cells at {svc.terrain.resolution_m:.0f} m", trials=len(ack),
                 missed=svc.missed,
                 p50_ms=1000 * statistics.median(ack) if ack else None, p95_ms=1000 * pct(ack, 95) if ack else None,
                 max_ms=1000 * max(ack) if ack else None,
+                worker_p50_ms=1000 * statistics.median(worker) if worker else None,
+                colony_p50_ms=1000 * statistics.median(colony) if colony else None,
+                tail_p50_ms=1000 * statistics.median(tail) if tail else None,
                 upload_ack_p50_ms=1000 * statistics.median([u["ack_s"] for u in ups]) if ups else None,
                 items=statistics.median([u["items"] for u in ups]) if ups else None,
                 wall_s=time.monotonic() - t0)
@@ -254,6 +273,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"without one, fake autopilot on loopback): p50 {r['p50_ms']:.0f} ms, p95 {r['p95_ms']:.0f} ms, "
                   f"max {r['max_ms']:.0f} ms (target p95 <= 200 ms); upload alone p50 {r['upload_ack_p50_ms']:.1f} ms "
                   f"for {r['items']:.0f} items; {r['wall_s']:.0f} s")
+            if r["worker_p50_ms"] is not None:
+                print(f"  where it goes (p50): threat tick -> plan answered {r['worker_p50_ms']:.0f} ms (colony "
+                      f"{r['colony_p50_ms']:.0f} ms of it in the adopted colony run), plan -> ACK {r['tail_p50_ms']:.0f} ms (event times, 1 ms)")
     if args.only in (None, "start"):
         r = start_to_upload(args.starts)
         print(f"daemon start -> first verified upload (warm cache, {r['runs']} runs): median {r['median_s']:.2f} s, "

@@ -69,7 +69,8 @@ class Runner:
         worker = getattr(self.daemon, "worker", None)
         was_busy = bool(getattr(worker, "busy", False))
         while True:
-            msg = self.link.recv(max(0.0, min(0.02 if was_busy else 0.05, end - self.wall())))
+            # while a plan runs, wake every 5 ms to see it finish (a re-plan's answer waits no longer)
+            msg = self.link.recv(max(0.0, min(0.005 if was_busy else 0.05, end - self.wall())))
             if msg is not None:
                 for fn in self.on_message:
                     fn(msg)
