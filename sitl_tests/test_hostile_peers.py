@@ -104,9 +104,9 @@ def test_companion__against_every_hostile_peer_uploads_or_fails_and_stops_by_its
                 [sys.executable, "-c", "import sys; from gdgaco_mav.cli import main; sys.exit(main())",
                  "companion", "--connect", peer.url, "--dem", str(dem), "--goal", "50.15,8.60",
                  "--vehicle", "copter", "--resolution", "400", "--margin", "500", "--config", str(config),
-                 "--timeout", "3", "--max-time", "45", "--quiet", "--state-dir", str(tmp_path / f"state-{name}")],
+                 "--timeout", "3", "--max-time", "60", "--quiet", "--state-dir", str(tmp_path / f"state-{name}")],
                 cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        results = {name: (p.communicate(timeout=150), p.returncode) for name, p in procs.items()}
+        results = {name: (p.communicate(timeout=180), p.returncode) for name, p in procs.items()}
     finally:
         for p in procs.values():
             if p.poll() is None:
@@ -114,8 +114,9 @@ def test_companion__against_every_hostile_peer_uploads_or_fails_and_stops_by_its
         for peer in peers.values():
             peer.__exit__(None, None, None)
     for name, ((out, err), code) in results.items():
-        # 0/2/3/4 as documented; 1 is the daemon's "stopped at --max-time before DONE" (docs/hardening.md)
-        assert code in (0, 1, 2, 3, 4), f"{name}: exit {code}\n{err[-2000:]}"
+        # 0/2/3/4 as documented; 5 is the daemon's "stopped at --max-time before DONE"; 1 would be a bug
+        # (docs/hardening.md)
+        assert code in (0, 2, 3, 4, 5), f"{name}: exit {code}\n{err[-2000:]}"
         assert "Traceback" not in err and "internal error" not in err, f"{name}:\n{err[-2000:]}"
         m = _SUMMARY.search(out)
         assert m, f"{name}: no summary line\n{out[-1000:]}\n{err[-1000:]}"

@@ -111,5 +111,5 @@ def test_wheel__companion_against_the_fake_autopilot(installed):
     finally:
         ap.terminate()
         ap.wait(timeout=10)
-    assert out.returncode in (0, 1), out.stderr[-3000:]  # 1: --max-time before DONE (the flight is not the point)
+    assert out.returncode in (0, 5), out.stderr[-3000:]  # 5: --max-time before DONE (the flight is not the point)
     assert re.search(r"companion: \w+, [1-9]\d* uploads", out.stdout), out.stdout + out.stderr[-2000:]
