@@ -28,16 +28,22 @@ from numba import njit
 
 
 @njit(cache=True)
-def _bilinear(z, u, v):
-    rows, cols = z.shape
+def _corners(rows, cols, u, v):
+    """The four pixel centres around pixel coordinates (u, v) (clamped to the raster) and the
+    fractions along them: (r0, c0, r1, c1, tr, tc)."""
     uc = min(max(u, 0.0), cols - 1.0)
     vc = min(max(v, 0.0), rows - 1.0)
     c0 = min(int(math.floor(uc)), max(cols - 2, 0))
     r0 = min(int(math.floor(vc)), max(rows - 2, 0))
     c1 = min(c0 + 1, cols - 1)
     r1 = min(r0 + 1, rows - 1)
-    tc = uc - c0
-    tr = vc - r0
+    return r0, c0, r1, c1, vc - r0, uc - c0
+
+
+@njit(cache=True)
+def _bilinear(z, u, v):
+    rows, cols = z.shape
+    r0, c0, r1, c1, tr, tc = _corners(rows, cols, u, v)
     top = z[r0, c0] * (1.0 - tc) + z[r0, c1] * tc
     bot = z[r1, c0] * (1.0 - tc) + z[r1, c1] * tc
     return top * (1.0 - tr) + bot * tr
@@ -172,14 +178,7 @@ def air_terrain_ok(guard, uu, vv, node_z, ny, nx, n_layers, dirs, step_px, tie_p
 def _sample(height, void, u, v):
     """Bilinear height, its gradient (dh/du, dh/dv) and whether the support holds a void, at once."""
     rows, cols = height.shape
-    uc = min(max(u, 0.0), cols - 1.0)
-    vc = min(max(v, 0.0), rows - 1.0)
-    c0 = min(int(math.floor(uc)), max(cols - 2, 0))
-    r0 = min(int(math.floor(vc)), max(rows - 2, 0))
-    c1 = min(c0 + 1, cols - 1)
-    r1 = min(r0 + 1, rows - 1)
-    tc = uc - c0
-    tr = vc - r0
+    r0, c0, r1, c1, tr, tc = _corners(rows, cols, u, v)
     z00 = height[r0, c0]
     z01 = height[r0, c1]
     z10 = height[r1, c0]
