@@ -13,8 +13,9 @@ copter behaviour, loopback TCP, real time). Prints figures (never asserted):
    re-plan and put back 3 s later on the new route.
 2. **start → first upload** (warm numba cache): ``gdgaco-mav companion`` as a fresh process, from
    ``Popen`` to the ``upload`` event of the first verified upload in its event file.
-3. **RSS on a full SRTM3 tile**: the daemon with ``--dem ../shared/data/srtm3/N50E008.hgt`` and a
-   margin that reads the whole tile at the default (native) resolution, peak resident memory
+3. **RSS on a full SRTM3 tile**: the daemon with ``--dem ../shared/data/srtm3/N50E008.hgt``, once with a
+   margin that puts the whole tile in the planning window (native resolution), once with the default
+   margin (UGV and copter), peak resident memory
    (``VmHWM`` of the process) and its first plan's time.
 """
 
@@ -210,47 +211,60 @@ def start_to_upload(starts: int) -> dict:
 
 
 # --- 3. RSS on a full tile --------------------------------------------------------------------
-def tile_rss(vehicle: str = "ugv") -> dict:
-    """(A copter's 26-connected air graph on a whole tile is refused by the planner's size limit:
-    the figure is for the UGV's 8-connected graph.)"""
+def _rss_fields(pid: int) -> dict[str, int]:
+    """VmRSS, VmHWM, RssAnon, RssFile of a process, kB (Linux /proc)."""
+    status = Path(f"/proc/{pid}/status").read_text()
+    return {k: int(m.group(1)) for k in ("VmRSS", "VmHWM", "RssAnon", "RssFile")
+            if (m := re.search(rf"{k}:\s+(\d+) kB", status))}
+
+
+def tile_rss(vehicle: str = "ugv", margin_m: float = 150000.0, goal: tuple[float, float] = (50.30, 8.70)) -> dict:
+    """Peak resident memory of a daemon given the whole N50E008 tile as its DEM.
+
+    ``margin_m`` 150 km: the planning window is the whole tile (1199x757 cells at the native
+    resolution; the worst case); the configured default (2 km): the window is the route's box plus
+    the margin, as an operator runs it. (A copter's 26-connected air graph on the whole tile is
+    refused by the planner's size limit: the whole-tile figure is for the UGV's 8-connected graph.)
+    The peak's split into anonymous and file-backed pages (shared libraries: libllvmlite alone
+    ~69 MB) is read at the sample of the largest VmRSS."""
     if not TILE.is_file():
         return dict(skipped=f"{TILE} not found")
-    home = (50.12, 8.50)
-    goal = (50.30, 8.70)  # ~25 km: within the UGV battery (a 93 km route is refused: 230 % of it)
+    home = (50.12, 8.50)  # goal ~25 km away: within the UGV battery (a 93 km route is refused: 230 % of it)
     proc, url = fake_autopilot(home=home, terrain=TILE, margin_m=3000.0, vehicle=vehicle)
-    tmp = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_companion_tile_{os.getpid()}"
+    tmp = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_companion_tile_{os.getpid()}_{vehicle}_{margin_m:.0f}"
     ev = tmp / "events.jsonl"
     cmd = [sys.executable, "-m", "gdgaco_mav.cli", "companion", "--connect", url, "--dem", str(TILE),
-           "--goal", f"{goal[0]},{goal[1]}", "--vehicle", vehicle, "--margin", "150000", "--quiet",
+           "--goal", f"{goal[0]},{goal[1]}", "--vehicle", vehicle, "--margin", f"{margin_m:g}", "--quiet",
            "--events", str(ev), "--state-dir", str(tmp / "state"), "--max-time", "40"]
-    peak_kb = 0
+    peak_kb, at_peak = 0, {}
     t0 = time.monotonic()
     p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     t_up = None
     try:
         while p.poll() is None:
             try:
-                status = Path(f"/proc/{p.pid}/status").read_text()
-                m = re.search(r"VmHWM:\s+(\d+) kB", status)
-                if m:
-                    peak_kb = max(peak_kb, int(m.group(1)))
+                f = _rss_fields(p.pid)
+                peak_kb = max(peak_kb, f.get("VmHWM", 0))
+                if f.get("VmRSS", 0) >= at_peak.get("VmRSS", 0):
+                    at_peak = f
             except OSError:
                 pass
             if t_up is None and ev.exists() and '"event":"upload"' in ev.read_text():
                 t_up = time.monotonic() - t0
                 time.sleep(1.0)
                 p.terminate()
-            time.sleep(0.05)
+            time.sleep(0.02)
     finally:
         if p.poll() is None:
             p.kill()
         stop(proc)
     plans = [json.loads(x) for x in ev.read_text().splitlines() if '"event":"plan"' in x] if ev.exists() else []
     first = next((pl for pl in plans if pl.get("status") in ("exact", "approximate")), None)
-    return dict(tile=TILE.name, vehicle=vehicle, peak_rss_mb=peak_kb / 1024.0, start_to_upload_s=t_up,
-                plan_time_s=first.get("plan_time_s") if first else None,
-                length_km=(first.get("length_m") or 0) / 1000.0 if first else None,
-                plans=len(plans))
+    return dict(tile=TILE.name, vehicle=vehicle, margin_m=margin_m, peak_rss_mb=peak_kb / 1024.0,
+                anon_mb=at_peak.get("RssAnon", 0) / 1024.0, file_mb=at_peak.get("RssFile", 0) / 1024.0,
+                start_to_upload_s=t_up, plan_time_s=first.get("plan_time_s") if first else None,
+                length_km=(first.get("length_m") or 0) / 1000.0 if first else None, plans=len(plans),
+                stderr=(p.stderr.read() if p.stderr else "").strip().splitlines()[-1:] if t_up is None else [])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -281,13 +295,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"daemon start -> first verified upload (warm cache, {r['runs']} runs): median {r['median_s']:.2f} s, "
               f"max {r['max_s']:.2f} s (target <= 3 s); inside the process median {r['in_process_median_s']:.2f} s")
     if args.only in (None, "tile") and not args.no_tile:
-        r = tile_rss()
-        if "skipped" in r:
-            print("full tile:", r["skipped"])
-        else:
-            print(f"daemon ({r['vehicle']}) on the full {r['tile']} tile (native resolution): peak RSS "
-                  f"{r['peak_rss_mb']:.0f} MB (target <= 300 MB); start -> first upload {r['start_to_upload_s']} s; "
-                  f"first plan {r['plan_time_s']} s for {r['length_km']} km ({r['plans']} plan events)")
+        cases = [("ugv", 150000.0, (50.30, 8.70)), ("ugv", 2000.0, (50.30, 8.70)), ("copter", 2000.0, (50.17, 8.58))]
+        for vehicle, margin, goal in cases:
+            r = tile_rss(vehicle, margin, goal)
+            if "skipped" in r:
+                print("full tile:", r["skipped"])
+                break
+            window = "whole tile in the planning window" if margin > 100000 else f"default margin {margin:g} m"
+            print(f"daemon ({r['vehicle']}) given the full {r['tile']} tile, {window}: peak RSS "
+                  f"{r['peak_rss_mb']:.0f} MB (at the largest sample: anon {r['anon_mb']:.0f} MB, file-backed "
+                  f"{r['file_mb']:.0f} MB; target <= 300 MB); start -> first upload "
+                  f"{r['start_to_upload_s'] if r['start_to_upload_s'] is None else round(r['start_to_upload_s'], 2)} s; "
+                  f"first plan {r['plan_time_s']} s for {r['length_km']} km ({r['plans']} plan events)"
+                  + (f"; daemon said: {r['stderr']}" if r["stderr"] else ""))
     return 0
 
 
