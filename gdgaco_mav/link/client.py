@@ -1,13 +1,30 @@
-"""Blocking mission operations over a :class:`MavlinkLink`: the only place with real time.
+"""Mission operations over a :class:`MavlinkLink`: the only place with real time.
 
 :class:`MissionClient` drives the :class:`MissionTransferClient` state machine with the link's
-clock and transport::
+clock and transport, blocking::
 
     with MavlinkLink.open(url, params=cfg.link) as link:
         link.wait_heartbeat()
         client = MissionClient(link, params=cfg.link)
         client.upload(mission, verify=True, progress=print)   # raises MissionTransferError
         items = client.download()
+
+or without blocking, for a caller that has its own receive loop (the companion runner: its ticks
+go on while a transfer is in flight). Each operation is also a *step generator*
+(``upload_steps``, ``replace_steps``, ``verify_steps``, ``download_steps``, ``set_current_steps``;
+compose them with ``yield from``); :meth:`MissionClient.start` sends its first message and returns
+a :class:`MissionTask`, which the caller feeds with every received message
+(:meth:`MissionTask.on_message`) and with the passing time (:meth:`MissionTask.on_tick`, at least
+at :attr:`MissionTask.deadline_s`)::
+
+    task = client.start(client.upload_steps(mission))
+    while not task.done:
+        msg = link.recv(min(0.05, max(0.0, task.deadline_s - link.clock())))
+        task.on_message(msg) if msg is not None else task.on_tick()
+    outcome = task.result()                               # raises MissionTransferError
+
+The blocking methods are exactly that loop over the same generators: one sequence of operations,
+retries and read-backs for both.
 
 Every method raises :class:`~gdgaco_mav.errors.MissionTransferError` (``.result`` a
 :class:`MissionResult`) on failure. After a failed upload the vehicle may hold a mix of new and
@@ -17,7 +34,8 @@ old items (ArduPilot does not roll back): upload the whole mission again.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,6 +70,8 @@ class MissionClient:
         #: the items this client last put on the vehicle completely (what :meth:`replace` diffs against)
         self.on_vehicle: tuple[MissionItem, ...] | None = None
         self.last_replace: ReplacePlan | None = None
+        self._progress: ProgressCallback | None = None  # of the operation in progress
+        self._progress_done = -1
         if params is None:
             params = LinkParams()
         kw: dict[str, Any] = dict(timeout_s=params.transfer_timeout_s, item_timeout_s=params.item_timeout_s,
@@ -69,42 +89,38 @@ class MissionClient:
         return "px4" if self.link.telemetry.state.is_px4 else "ardupilot"
 
     # --- driving the machine ----------------------------------------------------------------
-    def _run(self, first: list[Any], progress: ProgressCallback | None) -> TransferOutcome:
-        m = self.machine
-        self.link.send_all(first)
-        last_done = -1
+    def start(self, steps: Steps) -> "MissionTask":
+        """Start a step generator (``client.upload_steps(...)``...) without blocking: its first
+        message goes out now; the caller drives the returned :class:`MissionTask`."""
+        return MissionTask(self, steps)
+
+    def _drive(self, steps: Steps) -> Any:
+        """Run a step generator to its end on the link (the blocking form of every operation)."""
+        task = MissionTask(self, steps)
         try:
-            while not m.finished:
-                now = self.link.clock()
-                wait = min(_MAX_WAIT_S, max(0.0, m.deadline_s - now))
-                msg = self.link.recv(wait)
-                now = self.link.clock()
-                out = m.on_message(now, msg) if msg is not None else m.on_tick(now)
-                self.link.send_all(out)
-                if progress is not None:
-                    p = m.progress
-                    if p.done != last_done:
-                        last_done = p.done
-                        progress(p)
+            while not task.done:
+                msg = self.link.recv(min(_MAX_WAIT_S, max(0.0, task.deadline_s - self.link.clock())))
+                if msg is not None:
+                    task.on_message(msg)
+                else:
+                    task.on_tick()
         except MissionTransferError:
             raise
         except LinkError as exc:  # the transport failed under the transfer
-            if m.busy:
-                m.cancel(self.link.clock())
-            raise MissionTransferError(f"mission {m.operation.value} failed: CONNECTION_ERROR ({exc})",  # type: ignore[union-attr]
-                                       result=MissionResult.CONNECTION_ERROR) from None
+            task.abandon(str(exc))
         except BaseException:
-            if m.busy:  # interrupted (Ctrl-C, link error): tell the vehicle, then re-raise
-                try:
-                    self.link.send_all(m.cancel(self.link.clock()))
-                except Exception:  # pragma: no cover - the link is already gone
-                    pass
+            task.cancel("interrupted")  # Ctrl-C, a bug: tell the vehicle, then re-raise
             raise
-        assert m.outcome is not None
-        return m.outcome
+        return task.result()
 
-    def _checked(self, first: list[Any], progress: ProgressCallback | None) -> TransferOutcome:
-        self._run(first, progress)
+    def _op(self, first: list[Any], progress: ProgressCallback | None = None) -> Steps:
+        """One operation of the machine, just started (``first``: its first messages), to its end:
+        its outcome, or MissionTransferError when it did not end ACCEPTED."""
+        self._progress = progress
+        self._progress_done = -1
+        self.link.send_all(first)
+        yield None  # resumed once the machine finished
+        self._progress = None
         return self.machine.raise_for_result()
 
     # --- operations ---------------------------------------------------------------------------
@@ -119,6 +135,14 @@ class MissionClient:
         retried only while the vehicle has no home; DENIED while another transfer runs) is retried
         after ``not_ready_wait_s``, at most ``not_ready_retries`` times, each logged with the
         reason; then the last error is raised saying how often and for how long."""
+        return self._drive(self.upload_steps(mission, verify=verify, progress=progress, mission_type=mission_type,
+                                             not_ready_retries=not_ready_retries, not_ready_wait_s=not_ready_wait_s))
+
+    def upload_steps(self, mission: Mission | Sequence[MissionItem], *, verify: bool = False,
+                     progress: ProgressCallback | None = None,
+                     mission_type: int = MAV_MISSION_TYPE_MISSION, not_ready_retries: int | None = None,
+                     not_ready_wait_s: float | None = None) -> Steps:
+        """:meth:`upload` as a step generator (returns the outcome)."""
         if isinstance(mission, Mission):
             items, autopilot = tuple(mission.items), mission.autopilot
         else:
@@ -133,8 +157,8 @@ class MissionClient:
         while True:
             attempt += 1
             try:
-                outcome = self._checked(self.machine.start_upload(self.link.clock(), items,
-                                                                  mission_type=mission_type), progress)
+                outcome = yield from self._op(self.machine.start_upload(self.link.clock(), items,
+                                                                        mission_type=mission_type), progress)
                 break
             except MissionTransferError as exc:
                 if exc.result not in NOT_READY_RESULTS or (
@@ -147,10 +171,10 @@ class MissionClient:
                         result=exc.result) from None
                 log.warning("upload refused with %s (%s): retrying in %g s (retry %d of %d)",
                             exc.result.mav_name, why, wait_s, attempt, retries)
-                self._pump(wait_s)
+                yield self.link.clock() + wait_s  # the link stays alive meanwhile (the caller receives)
         self.on_vehicle = None  # known again once verified (or trusted: the ACK said ACCEPTED)
         if verify or outcome.ack_lost:
-            self.verify(items, autopilot=autopilot, mission_type=mission_type)
+            yield from self.verify_steps(items, autopilot=autopilot, mission_type=mission_type)
         if mission_type == MAV_MISSION_TYPE_MISSION:
             self.on_vehicle = items
         return outcome
@@ -163,16 +187,14 @@ class MissionClient:
             return "the vehicle has no home yet: its mission storage is not ready shortly after boot"
         return "mission storage not ready (ArduPilot says NO_SPACE for a few seconds after boot)"
 
-    def _pump(self, duration_s: float) -> None:
-        """Keep the link alive (heartbeats, telemetry) for ``duration_s``."""
-        end = self.link.clock() + duration_s
-        while self.link.clock() < end:
-            self.link.recv(min(_MAX_WAIT_S, max(0.0, end - self.link.clock())))
-
     def verify(self, items: Sequence[MissionItem], *, autopilot: str | None = None,
                mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
         """Download and compare with ``items``; a difference raises VERIFY_MISMATCH."""
-        got = self.download(mission_type=mission_type)
+        self._drive(self.verify_steps(items, autopilot=autopilot, mission_type=mission_type))
+
+    def verify_steps(self, items: Sequence[MissionItem], *, autopilot: str | None = None,
+                     mission_type: int = MAV_MISSION_TYPE_MISSION) -> Steps:
+        got = yield from self.download_steps(mission_type=mission_type)
         diffs = readback_differences(items, got, autopilot=autopilot or self.autopilot())
         if diffs:
             raise MissionTransferError("mission read-back differs from the upload: " + "; ".join(diffs),
@@ -180,23 +202,34 @@ class MissionClient:
 
     def download(self, *, progress: ProgressCallback | None = None,
                  mission_type: int = MAV_MISSION_TYPE_MISSION) -> tuple[MissionItem, ...]:
-        return self._checked(self.machine.start_download(self.link.clock(), mission_type=mission_type),
-                             progress).items
+        return self._drive(self.download_steps(progress=progress, mission_type=mission_type))
+
+    def download_steps(self, *, progress: ProgressCallback | None = None,
+                       mission_type: int = MAV_MISSION_TYPE_MISSION) -> Steps:
+        outcome = yield from self._op(self.machine.start_download(self.link.clock(), mission_type=mission_type),
+                                      progress)
+        return outcome.items
 
     def clear(self, *, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
-        self._checked(self.machine.start_clear(self.link.clock(), mission_type=mission_type), None)
+        self._drive(self._op(self.machine.start_clear(self.link.clock(), mission_type=mission_type)))
 
     def set_current(self, seq: int) -> None:
-        self._checked(self.machine.start_set_current(self.link.clock(), seq), None)
+        self._drive(self.set_current_steps(seq))
+
+    def set_current_steps(self, seq: int) -> Steps:
+        yield from self._op(self.machine.start_set_current(self.link.clock(), seq))
 
     def write_partial(self, items: Sequence[MissionItem], *, verify: bool = False,
                       mission_type: int = MAV_MISSION_TYPE_MISSION) -> TransferOutcome:
         """Replace items ``items[0].seq .. items[-1].seq`` in place (MISSION_WRITE_PARTIAL_LIST);
         with ``verify`` (or when the final ACK was lost, as :meth:`upload`) read back and compare."""
-        outcome = self._checked(self.machine.start_partial_write(self.link.clock(), items,
-                                                                 mission_type=mission_type), None)
+        return self._drive(self._write_partial_steps(items, verify=verify, mission_type=mission_type))
+
+    def _write_partial_steps(self, items: Sequence[MissionItem], *, verify: bool, mission_type: int) -> Steps:
+        outcome = yield from self._op(self.machine.start_partial_write(self.link.clock(), items,
+                                                                       mission_type=mission_type))
         if verify or outcome.ack_lost:
-            got = self.download(mission_type=mission_type)
+            got = yield from self.download_steps(mission_type=mission_type)
             first = items[0].seq
             window = got[first:first + len(items)]
             diffs = readback_differences(list(items), list(window), autopilot=self.autopilot(),
@@ -219,22 +252,171 @@ class MissionClient:
         next few change: "Auto mission changed, restarted command"). Otherwise (first upload, a
         shorter mission, PX4, unknown current item): the whole mission. :attr:`last_replace` says
         what was written."""
+        return self._drive(self.replace_steps(mission, current_seq=current_seq, progress=progress))
+
+    def replace_steps(self, mission: Mission | Sequence[MissionItem], *, current_seq: int | None,
+                      progress: ProgressCallback | None = None) -> Steps:
+        """:meth:`replace` as a step generator (returns the outcome)."""
         items = tuple(mission.items) if isinstance(mission, Mission) else tuple(mission)
         autopilot = mission.autopilot if isinstance(mission, Mission) else self.autopilot()
         plan = plan_replacement(self.on_vehicle, items, current_seq=current_seq, autopilot=autopilot)
         self.last_replace = plan
         if plan.full:
             log.info("replacing the mission: whole upload (%s)", plan.reason)
-            return self.upload(mission, progress=progress)
+            return (yield from self.upload_steps(mission, progress=progress))
         log.info("replacing the mission: partial writes %s (%s)", list(plan.ranges), plan.reason)
         outcome = None
+        self.on_vehicle = None  # a mix until every write is through
         for first, last in plan.ranges:
-            outcome = self._checked(self.machine.start_partial_write(self.link.clock(), items[first:last + 1]),
-                                    progress)
+            outcome = yield from self._op(self.machine.start_partial_write(self.link.clock(), items[first:last + 1]),
+                                          progress)
         self.on_vehicle = items
         if outcome is None:  # nothing changed
             return TransferOutcome(operation=Operation.PARTIAL_WRITE, result=MissionResult.ACCEPTED)
         return outcome
+
+
+#: what a step generator yields: None = "resume me when the machine's operation has ended", a
+#: float = "resume me at this time of the link's clock"; it returns the operation's result
+Steps = Generator["float | None", None, Any]
+
+
+class MissionTask:
+    """A step generator of :class:`MissionClient` driven by its caller's receive loop.
+
+    Nothing here blocks or receives: the caller feeds every message it receives
+    (:meth:`on_message`; messages that are not for the transfer are ignored by the machine) and
+    calls :meth:`on_tick` when nothing came, at least at :attr:`deadline_s`. The machine's
+    answers go out through the client's link. ``done`` once the generator returned (``value``)
+    or failed (``error``, a :class:`MissionTransferError`; a transport failure under the
+    transfer is one with CONNECTION_ERROR); :meth:`result` returns the one or raises the other.
+    """
+
+    def __init__(self, client: MissionClient, steps: Steps) -> None:
+        self.client = client
+        self.link = client.link
+        self.machine = client.machine
+        self._steps = steps
+        self._until: float | None = None  # sleeping until this time of the link's clock
+        self.done = False
+        self.value: Any = None
+        self.error: MissionTransferError | None = None
+        self._advance()
+
+    @property
+    def deadline_s(self) -> float:
+        """When :meth:`on_tick` must next run (the link's clock; inf when done)."""
+        if self.done:
+            return math.inf
+        return self._until if self._until is not None else self.machine.deadline_s
+
+    @property
+    def operation(self) -> str:
+        """The operation in progress ("upload", "partial write", "download"...; "wait" between tries)."""
+        if self.done:
+            return "done"
+        if self._until is not None:
+            return "wait"
+        return self.machine.operation.value if self.machine.operation is not None else ""
+
+    def result(self) -> Any:
+        if not self.done:
+            raise RuntimeError("the mission task is still running")
+        if self.error is not None:
+            raise self.error
+        return self.value
+
+    # --- feeding -------------------------------------------------------------------------------
+    def on_message(self, msg: Any) -> None:
+        """One received message (anything: what is not for the transfer is ignored)."""
+        if self.done:
+            return
+        if msg is None or self._until is not None or not self.machine.busy:
+            self.on_tick()
+            return
+        self._send(self.machine.on_message(self.link.clock(), msg))
+
+    def on_tick(self) -> None:
+        """Time passed without a message."""
+        if self.done:
+            return
+        now = self.link.clock()
+        if self._until is not None:
+            if now >= self._until:
+                self._until = None
+                self._advance()
+            return
+        if self.machine.busy:
+            self._send(self.machine.on_tick(now))
+
+    def cancel(self, why: str = "cancelled") -> None:
+        """Stop now: MISSION_ACK(OPERATION_CANCELLED) to the vehicle when an operation runs; the
+        task ends with CANCELLED. (On ArduPilot what was written so far stays written.)"""
+        if self.done:
+            return
+        out = self.machine.cancel(self.link.clock()) if self.machine.busy else []
+        self._steps.close()
+        try:
+            self.link.send_all(out)
+        except Exception:  # pragma: no cover - the link is already gone
+            pass
+        self._end(error=MissionTransferError(f"mission {self.operation} cancelled ({why})",
+                                             result=MissionResult.CANCELLED))
+
+    def abandon(self, why: str) -> None:
+        """The transport failed (or was replaced) under the transfer: end with CONNECTION_ERROR,
+        sending nothing."""
+        if self.done:
+            return
+        op = self.machine.operation.value if self.machine.operation is not None else "transfer"
+        if self.machine.busy:
+            self.machine.cancel(self.link.clock())
+        self._steps.close()
+        self._end(error=MissionTransferError(f"mission {op} failed: CONNECTION_ERROR ({why})",
+                                             result=MissionResult.CONNECTION_ERROR))
+
+    # --- inside ----------------------------------------------------------------------------------
+    def _send(self, out: list[Any]) -> None:
+        try:
+            self.link.send_all(out)
+        except MissionTransferError:
+            raise
+        except LinkError as exc:
+            self.abandon(str(exc))
+            return
+        c = self.client
+        if c._progress is not None:
+            p = self.machine.progress
+            if p.done != c._progress_done:
+                c._progress_done = p.done
+                c._progress(p)
+        if self.machine.finished:
+            self._advance()
+
+    def _advance(self) -> None:
+        """Resume the generator until it waits again or ends."""
+        try:
+            while True:
+                wait = next(self._steps)
+                if wait is None:
+                    if self.machine.busy:
+                        return
+                    continue  # (the operation ended already)
+                if self.link.clock() < wait:
+                    self._until = float(wait)
+                    return
+        except StopIteration as stop:
+            self._end(value=stop.value)
+        except MissionTransferError as exc:
+            self._end(error=exc)
+        except LinkError as exc:  # sending the first message of an operation failed
+            self.abandon(str(exc))
+
+    def _end(self, *, value: Any = None, error: MissionTransferError | None = None) -> None:
+        self.done = True
+        self._until = None
+        self.value, self.error = value, error
+        self.client._progress = None
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
