@@ -596,8 +596,6 @@ def fill_voids(heights: np.ndarray, voids: np.ndarray, *, inplace: bool = False)
     so the cost follows the voids, not the tile. A void the box's context cannot reach is
     filled from the whole array.
     """
-    from scipy import ndimage
-
     out = heights if inplace else heights.astype(np.float32, copy=True)
     n_void = int(np.count_nonzero(voids))
     n_uncovered = int(np.count_nonzero(np.isnan(out)))  # voids hold a placeholder, never NaN
@@ -609,19 +607,46 @@ def fill_voids(heights: np.ndarray, voids: np.ndarray, *, inplace: bool = False)
     bs = _FILL_BLOCK
     starts_r, starts_c = np.arange(0, ny, bs), np.arange(0, nx, bs)
     blocks = np.logical_or.reduceat(np.logical_or.reduceat(voids, starts_r, axis=0), starts_c, axis=1)
-    labels, _ = ndimage.label(blocks, structure=np.ones((3, 3), dtype=bool))
     out[voids] = np.nan
     unreached = False
-    for sl in ndimage.find_objects(labels):
-        r0, r1 = max(sl[0].start - 1, 0) * bs, min((sl[0].stop + 1) * bs, ny)
-        c0, c1 = max(sl[1].start - 1, 0) * bs, min((sl[1].stop + 1) * bs, nx)
+    for br0, br1, bc0, bc1 in _clusters(blocks):
+        r0, r1 = max(br0 - 1, 0) * bs, min((br1 + 1) * bs, ny)
+        c0, c1 = max(bc0 - 1, 0) * bs, min((bc1 + 1) * bs, nx)
         unreached |= _fill_box(out, voids, r0, r1, c0, c1)
     if unreached:  # a void larger than its box's context: use everything
         _fill_box(out, voids, 0, ny, 0, nx)
         left = voids & np.isnan(out)
         if left.any():  # pragma: no cover - fillnodata reaches every cell with the full distance
+            from scipy import ndimage  # never reached in practice: scipy stays off the daemon's path
+
             idx = ndimage.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
             out[left] = out[tuple(i[left] for i in idx)]
+    return out
+
+
+def _clusters(blocks: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Bounding boxes (row0, row1, col0, col1; ends exclusive) of the 8-connected clusters of
+    ``blocks`` (a small bool array: one element per block of pixels), in the order of their first
+    element in raster order: ``scipy.ndimage.find_objects(label(blocks, 8-connected))``, without
+    scipy (the daemon does not import it; the block grid has a few thousand elements at most)."""
+    rows, cols = blocks.shape
+    seen = np.zeros(blocks.shape, dtype=bool)
+    out = []
+    for r, c in np.argwhere(blocks).tolist():
+        if seen[r, c]:
+            continue
+        seen[r, c] = True
+        stack = [(r, c)]
+        r0, r1, c0, c1 = r, r + 1, c, c + 1
+        while stack:
+            i, j = stack.pop()
+            r0, r1, c0, c1 = min(r0, i), max(r1, i + 1), min(c0, j), max(c1, j + 1)
+            for a in range(max(i - 1, 0), min(i + 2, rows)):
+                for b in range(max(j - 1, 0), min(j + 2, cols)):
+                    if blocks[a, b] and not seen[a, b]:
+                        seen[a, b] = True
+                        stack.append((a, b))
+        out.append((r0, r1, c0, c1))
     return out
 
 

@@ -39,6 +39,8 @@ from gdgaco_mav.geo.terrain import Terrain
 
 #: coarse lattice step (cells) on which grid centres are transformed before interpolation
 _LATTICE = 16
+#: rows of the grid per block in :meth:`SourceSurface.grid_jacobian`
+_JAC_ROWS = 64
 #: sampling step along segments, in source pixels: clearance (4 samples per pixel crossed) ...
 SAMPLE_STEP_PX = 0.25
 #: ... and a rover's grade and cross slope (eq. 4 between samples half a pixel apart)
@@ -98,7 +100,6 @@ class SourceSurface:
     _inv: Affine = field(init=False, repr=False)
     _tr: pyproj.Transformer | None = field(init=False, repr=False)
     _guards: dict = field(init=False, repr=False, default_factory=dict)
-    _uv: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         self._inv = ~self.raster.transform
@@ -138,11 +139,10 @@ class SourceSurface:
         return u, v
 
     def grid_uv(self, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
-        """(u, v) of every cell centre of ``terrain``'s grid, each (ny, nx) float64 (cached)."""
-        key = (terrain.shape, terrain.resolution_m, terrain.x_min_m, terrain.y_max_m)
-        got = self._uv.get(key)
-        if got is not None:
-            return got
+        """(u, v) of every cell centre of ``terrain``'s grid, each (ny, nx) float64.
+
+        Not cached: the planner's build is its only user and needs it once (14 MB on a full
+        SRTM3 tile that would otherwise stay for the daemon's lifetime; ~20 ms to recompute)."""
         ny, nx = terrain.shape
         rows = np.unique(np.r_[np.arange(0, ny, _LATTICE), ny - 1])
         cols = np.unique(np.r_[np.arange(0, nx, _LATTICE), nx - 1])
@@ -161,9 +161,7 @@ class SourceSurface:
             for r in range(ny):
                 full[r] = np.interp(c_all, cols, by_row[r])
             out.append(full)
-        got = (out[0], out[1])
-        self._uv[key] = got
-        return got
+        return out[0], out[1]
 
     # --- heights ----------------------------------------------------------------------------
     def guard_raster(self, *, lateral_margin_m: float = 0.0, void_extra_m: float = 0.0) -> np.ndarray:
@@ -182,8 +180,6 @@ class SourceSurface:
         if void_extra_m > 0 and r.void_mask.any():
             g[r.void_mask] += np.float32(void_extra_m)
         if lateral_margin_m > 0:
-            from scipy import ndimage
-
             px, py = r.pixel_size_m
             # a pixel is inside the margin when some point of it is (its centre within margin + half a diagonal)
             ru = int(math.ceil(lateral_margin_m / px + 0.5))
@@ -191,7 +187,7 @@ class SourceSurface:
             dv, du = np.mgrid[-rv:rv + 1, -ru:ru + 1]
             gap = np.hypot(np.maximum(np.abs(du) - 0.5, 0) * px, np.maximum(np.abs(dv) - 0.5, 0) * py)
             foot = gap <= lateral_margin_m
-            g = ndimage.grey_dilation(g, footprint=foot, mode="nearest").astype(np.float32, copy=False)
+            g = dilate_max(g, foot)
         self._guards[key] = g
         return g
 
@@ -241,19 +237,28 @@ class SourceSurface:
         return np.stack([(ue - uw) / (2 * h_m), (un - us) / (2 * h_m), (ve - vw) / (2 * h_m),
                          (vn - vs) / (2 * h_m)], axis=-1)
 
-    def grid_jacobian(self, terrain: Terrain) -> np.ndarray:
-        """(ny*nx, 4) :meth:`jacobian` of every cell centre, by differences of :meth:`grid_uv`."""
-        u, v = self.grid_uv(terrain)
+    def grid_jacobian(self, terrain: Terrain, uv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """(ny*nx, 4) float32 :meth:`jacobian` of every cell centre, by central differences of
+        :meth:`grid_uv` (``uv``: its result when the caller has it, 2-D or raveled).
+
+        Built a block of rows at a time (float64 differences, as ``np.gradient`` of the whole
+        grid gives them, then float32): the temporaries are a few rows, not four grids."""
+        ny, nx = terrain.shape
+        u, v = self.grid_uv(terrain) if uv is None else uv
+        u, v = np.asarray(u, dtype=float).reshape(ny, nx), np.asarray(v, dtype=float).reshape(ny, nx)
         res = float(terrain.resolution_m)
-        out = np.zeros(u.shape + (4,))
-        for k, g in enumerate((u, v)):
-            if g.shape[1] > 1:
-                out[..., 2 * k] = np.gradient(g, axis=1) / res
-            if g.shape[0] > 1:
-                out[..., 2 * k + 1] = -np.gradient(g, axis=0) / res  # rows run south
-        if u.shape[1] == 1:  # one column: take the point derivative
+        out = np.zeros((ny, nx, 4), dtype=np.float32)
+        for r0 in range(0, ny, _JAC_ROWS):
+            r1 = min(ny, r0 + _JAC_ROWS)
+            a, b = max(r0 - 1, 0), min(r1 + 1, ny)  # one row of context for the differences along columns
+            for k, g in enumerate((u, v)):
+                if nx > 1:
+                    out[r0:r1, :, 2 * k] = np.gradient(g[r0:r1], axis=1) / res
+                if ny > 1:
+                    out[r0:r1, :, 2 * k + 1] = -np.gradient(g[a:b], axis=0)[r0 - a:r1 - a] / res  # rows run south
+        if nx == 1:  # one column: take the point derivative
             out[..., 0] = self.jacobian(*terrain.cell_center_xy(0, 0))[0]
-        if u.shape[0] == 1:
+        if ny == 1:
             out[..., 3] = self.jacobian(*terrain.cell_center_xy(0, 0))[3]
         return out.reshape(-1, 4)
 
@@ -263,6 +268,59 @@ class SourceSurface:
         what = "the planning grid (no source raster)" if self.identity else f"the source raster {self.raster.label}"
         return (f"on {what}, pixels {px:.1f} m x {py:.1f} m, sampled every {self.step_m:.1f} m along each "
                 f"segment; height = max(bilinear between pixel centres, nearest pixel)")
+
+
+# --- raster dilation ----------------------------------------------------------------------------
+def dilate_max(a: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Grey-scale dilation of ``a`` (a maximum over ``footprint`` centred on each pixel; bool
+    arrays: a logical or), edges replicated: ``scipy.ndimage.grey_dilation(a, footprint=...,
+    mode="nearest")`` for a footprint symmetric about its centre (odd sides), which is what the
+    guard raster and the planner's gentle-cell test use. Pure numpy (the daemon does not import
+    scipy): each footprint row that is an interval ``[-w, w]`` takes a running maximum over ``w``
+    built once per ``w``; other rows one pass per offset. Memory: the padded array and a few of
+    its size."""
+    a = np.asarray(a)
+    foot = np.asarray(footprint, dtype=bool)
+    if foot.ndim != 2 or foot.shape[0] % 2 == 0 or foot.shape[1] % 2 == 0:
+        raise ValueError(f"footprint: expected a 2-D array with odd sides, got shape {foot.shape}")
+    if not (np.array_equal(foot, foot[::-1]) and np.array_equal(foot, foot[:, ::-1])):
+        raise ValueError("footprint: must be symmetric about its centre")
+    rows, cols = a.shape
+    rv, ru = foot.shape[0] // 2, foot.shape[1] // 2
+    if not foot.any():
+        raise ValueError("footprint: empty")
+    pad = np.pad(a, ((rv, rv), (ru, ru)), mode="edge")
+    spans: dict[int, np.ndarray] = {}  # w -> max of pad over columns [c - w, c + w] (pad rows, grid cols)
+
+    def span(w: int) -> np.ndarray:
+        if w not in spans:
+            done = max((k for k in spans if k < w), default=None)
+            if done is None:
+                m, done = pad[:, ru:ru + cols].copy(), 0
+            else:
+                m = spans[done].copy()
+            for k in range(done + 1, w + 1):
+                np.maximum(m, pad[:, ru - k:ru - k + cols], out=m)
+                np.maximum(m, pad[:, ru + k:ru + k + cols], out=m)
+            spans[w] = m
+        return spans[w]
+
+    out = None
+    for i in range(foot.shape[0]):
+        ks = np.flatnonzero(foot[i]) - ru
+        if ks.size == 0:
+            continue
+        w = int(ks[-1])
+        if ks.size == 2 * w + 1:  # the interval [-w, w]
+            parts = [span(w)[i:i + rows]]
+        else:
+            parts = [pad[i:i + rows, ru + k:ru + k + cols] for k in ks.tolist()]
+        for part in parts:
+            if out is None:
+                out = part.copy()
+            else:
+                np.maximum(out, part, out=out)
+    return out
 
 
 # --- pointwise evaluation (numpy; the planner's kernels mirror these in numba) ---------------
@@ -315,9 +373,11 @@ def bilinear_grad(z: np.ndarray, u, v) -> tuple[np.ndarray, np.ndarray]:
     """(dh/du, dh/dv) of the bilinear surface (zero along an axis one pixel wide)."""
     uc, vc, r0, r1, c0, c1 = _corners(z.shape, u, v)
     tc, tr = uc - c0, vc - r0
-    z = z.astype(float, copy=False)
-    dhdu = (z[r0, c1] - z[r0, c0]) * (1 - tr) + (z[r1, c1] - z[r1, c0]) * tr
-    dhdv = (z[r1, c0] - z[r0, c0]) * (1 - tc) + (z[r1, c1] - z[r0, c1]) * tc
+    # the corners in float64 (not the whole raster: a float32 tile's float64 copy is 11.5 MB)
+    z00, z01 = z[r0, c0].astype(float), z[r0, c1].astype(float)
+    z10, z11 = z[r1, c0].astype(float), z[r1, c1].astype(float)
+    dhdu = (z01 - z00) * (1 - tr) + (z11 - z10) * tr
+    dhdv = (z10 - z00) * (1 - tc) + (z11 - z01) * tc
     return np.where(c1 == c0, 0.0, dhdu), np.where(r1 == r0, 0.0, dhdv)
 
 

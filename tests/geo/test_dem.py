@@ -400,3 +400,16 @@ def test_load_terrain__any_bounds_inside_the_sample_give_a_full_grid_within_the_
     x0, y0, _ = t.frame.to_local(s, w)
     x1, y1, _ = t.frame.to_local(s + ds, w + dw)
     assert (x1 - x0) - t.shape[1] * t.resolution_m < 2.5 * t.resolution_m + 30
+
+
+def test_fill_voids__void_clusters_boxed_like_scipy_label_and_find_objects():
+    from scipy import ndimage  # the slow reference (the product does not import it)
+
+    from gdgaco_mav.geo.dem import _clusters
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        blocks = rng.random(tuple(int(k) for k in rng.integers(1, 25, 2))) < rng.uniform(0.0, 0.6)
+        labels, _ = ndimage.label(blocks, structure=np.ones((3, 3), dtype=bool))
+        want = [(s[0].start, s[0].stop, s[1].start, s[1].stop) for s in ndimage.find_objects(labels)]
+        assert _clusters(blocks) == want  # same boxes, same order (the fill of one box feeds the next)

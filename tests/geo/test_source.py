@@ -132,3 +132,66 @@ def test_nearest_chords__find_every_pixel_a_line_crosses_like_dense_sampling():
         dense = z[np.floor(vv + 0.5).astype(int), np.floor(uu + 0.5).astype(int)]  # no tie rule
         k = np.clip(np.searchsorted(tb, s), 0, len(tb) - 1)  # the chord holding each sample
         assert np.all(h[k] >= dense)  # never below the pixel the line is in (ties take the higher)
+
+
+# --- small-memory versions of whole-raster operations: identical to the scipy/numpy reference ---
+def _symmetric_footprints(rng):
+    """Guard-raster ellipses (as guard_raster builds them), squares, and symmetric footprints
+    whose rows are not intervals."""
+    for _ in range(40):
+        rv, ru = (int(k) for k in rng.integers(0, 5, 2))
+        dv, du = np.mgrid[-rv:rv + 1, -ru:ru + 1]
+        px, py = rng.uniform(1, 100, 2)
+        yield np.hypot(np.maximum(np.abs(du) - 0.5, 0) * px, np.maximum(np.abs(dv) - 0.5, 0) * py) <= rng.uniform(0, 300)
+        yield np.ones((2 * rv + 1, 2 * ru + 1), dtype=bool)
+        q = rng.random((rv + 1, ru + 1)) < 0.5
+        q[0, 0] = True
+        yield np.block([[q[::-1, ::-1], q[::-1, 1:]], [q[1:, ::-1], q[1:, 1:]]])
+
+
+def test_dilate_max__equals_scipy_grey_dilation_with_edges_replicated():
+    from scipy import ndimage  # the slow reference (the product does not import it)
+
+    from gdgaco_mav.geo.source import dilate_max
+
+    rng = np.random.default_rng(5)
+    for foot in _symmetric_footprints(rng):
+        rows, cols = (int(k) for k in rng.integers(1, 30, 2))
+        z = rng.normal(300.0, 80.0, (rows, cols)).astype(np.float32)
+        got = dilate_max(z, foot)
+        assert got.dtype == np.float32 and np.array_equal(got, ndimage.grey_dilation(z, footprint=foot, mode="nearest"))
+        b = rng.random((rows, cols)) < 0.05
+        got = dilate_max(b, foot)
+        assert got.dtype == bool and np.array_equal(got, ndimage.maximum_filter(b, footprint=foot, mode="nearest"))
+    with pytest.raises(ValueError, match="symmetric"):
+        dilate_max(np.zeros((3, 3)), np.array([[1, 0, 0], [0, 1, 0], [0, 0, 0]], dtype=bool))
+
+
+def test_grid_jacobian__float32_of_whole_grid_differences_built_in_row_blocks(tmp_path):
+    from gdgaco_mav.geo import source
+
+    rng = np.random.default_rng(2)
+    z = rng.uniform(100, 900, (2 * source._JAC_ROWS + 40, 90)).astype(np.float32)  # several row blocks
+    t = load_terrain([_tif(tmp_path, z)])
+    s = surface_of(t)
+    u, v = s.grid_uv(t)
+    assert t.shape[0] > 2 * source._JAC_ROWS
+    res = t.resolution_m
+    want = np.stack([np.gradient(u, axis=1) / res, -np.gradient(u, axis=0) / res,
+                     np.gradient(v, axis=1) / res, -np.gradient(v, axis=0) / res], axis=-1).reshape(-1, 4)
+    got = s.grid_jacobian(t)
+    assert got.dtype == np.float32 and np.array_equal(got, want.astype(np.float32))
+    assert np.array_equal(s.grid_jacobian(t, (u.ravel(), v.ravel())), got)  # the caller's (u, v), raveled
+    # and the point derivative agrees (finite differences of the transform, not of the lattice)
+    k = 77 * t.shape[1] + 40
+    assert got[k] == pytest.approx(s.jacobian(*t.cell_center_xy(77, 40)), rel=1e-3)
+
+
+def test_bilinear_grad__float32_raster_reads_like_its_float64_copy():
+    from gdgaco_mav.geo.source import bilinear_grad
+
+    rng = np.random.default_rng(4)
+    z = rng.uniform(0, 3000, (40, 30)).astype(np.float32)
+    u, v = rng.uniform(-2, 32, 500), rng.uniform(-2, 42, 500)
+    for a, b in zip(bilinear_grad(z, u, v), bilinear_grad(z.astype(np.float64), u, v)):
+        assert a.dtype == np.float64 and np.array_equal(a, b)
