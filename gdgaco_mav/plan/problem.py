@@ -44,7 +44,7 @@ from gdgaco_mav.config import PlannerParams, VehicleProfile
 from gdgaco_mav.energy.models import ground_edge_energy_j, ground_edge_energy_rise_j, multirotor_edge_energy_j
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.geo.slope import ground_leg
-from gdgaco_mav.geo.source import GROUND_STEP_PX, NEAREST_TIE_PX, SAMPLE_STEP_PX, surface_of
+from gdgaco_mav.geo.source import GROUND_STEP_PX, NEAREST_TIE_PX, SAMPLE_STEP_PX, dilate_max, surface_of
 from gdgaco_mav.geo.terrain import Terrain, implausible
 from gdgaco_mav.plan import _build_kernels as bk
 from gdgaco_mav.plan import _graph_kernels as gk
@@ -199,28 +199,47 @@ def _gentle_cells(surf, uu: np.ndarray, vv: np.ndarray, tan_limit: float, use_vo
     Bound of a square with corners z00, z01, z10, z11: |dh/du| <= max(|z01 - z00|, |z11 - z10|),
     |dh/dv| <= max(|z10 - z00|, |z11 - z01|), so |grad h| <= hypot(those / pixel size in metres);
     a 3 % margin covers the pixel size's change over the area (cos latitude) and the frame's
-    distortion."""
-    from scipy import ndimage
+    distortion.
 
-    h = surf.raster.heights_m.astype(np.float64)
+    Small memory: the bound in float64 a block of rows at a time, one bool raster of steep
+    squares, its square dilation (:func:`~gdgaco_mav.geo.source.dilate_max`, no scipy) and the
+    cell lookups in chunks."""
+    h = surf.raster.heights_m
     rows, cols = h.shape
     n = uu.shape[0]
     if rows < 2 or cols < 2:
         return np.zeros(n, dtype=bool)
     px, py = surf.raster.pixel_size_m
-    du = np.abs(np.diff(h, axis=1))
-    dv = np.abs(np.diff(h, axis=0))
-    gu = np.maximum(du[:-1, :], du[1:, :]) / px
-    gv = np.maximum(dv[:, :-1], dv[:, 1:]) / py
-    steep = np.hypot(gu, gv) >= 0.97 * tan_limit  # (rows-1, cols-1) squares
+    limit = 0.97 * tan_limit
+    steep = np.empty((rows - 1, cols - 1), dtype=bool)  # (rows-1, cols-1) squares
+    for r0 in range(0, rows - 1, _GENTLE_ROWS):
+        r1 = min(rows - 1, r0 + _GENTLE_ROWS)
+        hb = h[r0:r1 + 1].astype(np.float64)
+        du = np.abs(np.diff(hb, axis=1))
+        dv = np.abs(np.diff(hb, axis=0))
+        gu = np.maximum(du[:-1, :], du[1:, :]) / px
+        gv = np.maximum(dv[:, :-1], dv[:, 1:]) / py
+        np.greater_equal(np.hypot(gu, gv), limit, out=steep[r0:r1])
     if use_void and surf.raster.void_mask.any():
         vm = surf.raster.void_mask
-        steep |= vm[:-1, :-1] | vm[:-1, 1:] | vm[1:, :-1] | vm[1:, 1:]
+        steep |= vm[:-1, :-1]
+        steep |= vm[:-1, 1:]
+        steep |= vm[1:, :-1]
+        steep |= vm[1:, 1:]
     k = int(math.ceil(reach_px))  # a point within reach_px of an end lies in a square <= k away from the end's
-    near = ndimage.maximum_filter(steep, size=2 * k + 1, mode="nearest")
-    r = np.clip(np.floor(vv).astype(np.int64), 0, rows - 2)
-    c = np.clip(np.floor(uu).astype(np.int64), 0, cols - 2)
-    return ~near[r, c]
+    near = dilate_max(steep, np.ones((2 * k + 1, 2 * k + 1), dtype=bool))
+    del steep
+    out = np.empty(n, dtype=bool)
+    for a in range(0, n, _ENERGY_CHUNK):
+        b = min(n, a + _ENERGY_CHUNK)
+        r = np.clip(np.floor(vv[a:b]).astype(np.int64), 0, rows - 2)
+        c = np.clip(np.floor(uu[a:b]).astype(np.int64), 0, cols - 2)
+        np.logical_not(near[r, c], out=out[a:b])
+    return out
+
+
+#: rows of source squares per block in :func:`_gentle_cells`
+_GENTLE_ROWS = 64
 
 
 def _tan(deg: float) -> float:
@@ -343,14 +362,15 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
                           float(profile.air.min_agl_m), terrain_ok)
     else:
         use_void = veh.void_policy == "unknown"
-        jac = surf.grid_jacobian(terrain).astype(np.float32)  # (n, 4): float32 halves the largest temporary
+        jac = surf.grid_jacobian(terrain, (uu, vv))  # (n, 4) float32, built in blocks of rows
         gentle = _gentle_cells(surf, uu, vv, min(_tan(veh.max_slope_deg), _tan(veh.max_cross_slope_deg)),
-                               use_void, reach_px=float(np.max(np.abs(jac))) * res * math.sqrt(2) / 2)
+                               use_void, reach_px=max(float(jac.max()), -float(jac.min())) * res * math.sqrt(2) / 2)
         bk.ground_terrain_ok(surf.raster.heights_m, surf.raster.void_mask, use_void, uu, vv,
                              jac, gentle, ny, nx, dirs_c, _opposites(dirs), res, GROUND_STEP_PX,
                              math.tan(math.radians(veh.min_slope_deg)), _tan(veh.max_slope_deg),
                              _tan(veh.max_cross_slope_deg), terrain_ok)
         del jac, gentle
+    del uu, vv  # the cells' pixel coordinates end here (14 MB on a full tile): not held through the tables
     if occupancy is not None:
         rr, cc = np.divmod(np.arange(ny * nx), nx)
         xs, ys = terrain.cell_center_xy(rr, cc)
