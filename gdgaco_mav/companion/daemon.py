@@ -30,7 +30,10 @@ Every tick (any state but DONE):
    ``safe_actions`` whose stationary prediction (over ``warn_time_s``) is clear of every track,
    else the one with the largest margin; re-chosen each tick while it lasts. **Resume** (AUTO on
    the mission on the vehicle) once no track is HIGH any more (after ``hold_s``), or when a
-   checked re-route has been uploaded;
+   checked re-route has been uploaded — never while an upload is outstanding or a failed one
+   awaits its retry (the mission on the vehicle may be half-written then: ArduPilot writes each
+   item as it arrives). The driver keeps ticking during a transfer (the runner drives it from its
+   receive loop), so a safe action is taken while one is in flight;
 5. a failed upload is retried after ``upload_retry_s`` — after re-checking the route against the
    traffic of that moment (a route that no longer passes is dropped and a re-plan requested).
 
@@ -574,7 +577,8 @@ class Daemon:
         # in force: resume when the threat has passed, or re-choose when the held position is threatened
         if self._resume_after_upload and not self._upload_outstanding and self.pending is None and not high:
             return self._resume(now_s, "a checked re-route is on the vehicle")
-        if not any(a.level == ThreatLevel.HIGH for a in held) and not self._upload_outstanding:
+        if (not any(a.level == ThreatLevel.HIGH for a in held) and not self._upload_outstanding
+                and self.pending is None):  # (a failed upload awaiting its retry: the mission is not known)
             return self._resume(now_s, "threat passed: the remaining mission is clear")
         kind, q, margin = self._choose_action(now_s, pos, vs, sensed)
         if kind != self.action.kind and not math.isinf(self._stationary_margin(

@@ -2,11 +2,35 @@
 
 Every ``tick_s`` (wall clock) the runner folds what arrived into the link's telemetry, feeds the
 ADS-B reports to a :class:`~gdgaco_mav.world.traffic.TrafficTable`, calls ``daemon.step`` with
-the vehicle state and the tracks, and carries out its actions: upload with read-back
-verification (:class:`~gdgaco_mav.link.client.MissionClient`), then set the current item; the
-result goes back to the daemon (``upload_done``). The daemon's clock is injected (``clock``,
-seconds; a simulator running faster than real time passes its scaled clock), the link's own
-timers stay on the wall clock.
+the vehicle state and the tracks, and carries out its actions: safe actions and resumes as
+flight-mode changes, uploads as a mission transfer — upload (or in-flight partial writes), read-back
+verification, then the current item (:class:`~gdgaco_mav.link.client.MissionClient`); the result
+goes back to the daemon (``upload_done``). The daemon's clock is injected (``clock``, seconds; a
+simulator running faster than real time passes its scaled clock), the link's own timers stay on
+the wall clock.
+
+**A transfer never blocks the tick.** The tick only starts it (its first message goes out at
+once, so the threat tick → MISSION_ACK path is as short as before); :meth:`Runner.pump` then
+drives the transfer state machine with every message it receives and at its deadlines
+(:class:`~gdgaco_mav.link.client.MissionTask`), while the ticks go on: telemetry, traffic,
+assessment, events and safe actions, over a lossy radio too, where a transfer with its retries
+takes seconds. Every receive of the runner's commands (a mode change waiting for its
+COMMAND_ACK) feeds the transfer too. One transfer at a time (the daemon asks for no other while
+its upload is outstanding); the upload is adopted (``upload_done``) only when it is through:
+MISSION_ACK accepted, read back and verified, current item set.
+
+**A safe action during a transfer** is commanded at once and the transfer goes on (it is not
+cancelled). On ArduPilot cancelling would not keep the old mission: MISSION_COUNT truncates the
+stored mission and every item is written to storage as it arrives (``MissionItemProtocol``
+``handle_mission_count`` → ``truncate``, ``handle_mission_item`` → ``replace_item``/``append_item``
+→ ``AP_Mission::replace_cmd``/``add_cmd``; a partial write replaces items in place the same way),
+and nothing is rolled back — a transfer cut half-way leaves a half-new, half-old mission. What
+keeps the vehicle off it is the mode: the action takes it out of AUTO (BRAKE/LOITER/GUIDED/HOLD
+are independent of the mission protocol, which goes on), and the daemon resumes AUTO only when no
+transfer is outstanding and the last one was verified (never on a half-written or unverified
+mission). Once through, the verified mission is adopted while the action holds; the daemon resumes
+on it when it is clear. Stopping (SIGTERM, ``--max-time``, DONE) finishes a transfer in flight
+first (:meth:`Runner.finish_transfer`), bounded by the transfer's own deadline.
 """
 
 from __future__ import annotations
@@ -15,10 +39,11 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from gdgaco_mav.companion.daemon import Daemon, DaemonState, Upload
 from gdgaco_mav.companion.events import EventSink, null_sink
-from gdgaco_mav.errors import LinkError
+from gdgaco_mav.errors import LinkError, MissionTransferError
 from gdgaco_mav.link.mavlink import mavlink
 from gdgaco_mav.link.vehicle import VehicleControl, resume_seq
 from gdgaco_mav.world.threat import protected_tracks
@@ -54,29 +79,50 @@ class Runner:
         self.wall = wall_clock
         self.tick_s = tick_s
         self.uploads = 0  #: verified uploads
-        self.vehicle = VehicleControl(link, on_message=self._ingest)
+        self.transfer: _Transfer | None = None  #: the upload in flight (driven by pump)
+        self.vehicle = VehicleControl(link, on_message=self._feed)
 
     def attach(self, link, client) -> None:
-        """Carry on over a new link (after a reconnect): the daemon, its mission and the tracks stay."""
+        """Carry on over a new link (after a reconnect): the daemon, its mission and the tracks stay;
+        a transfer in flight on the old link has failed (reported to the daemon as such)."""
+        if self.transfer is not None:
+            self.transfer.task.abandon("the link was lost during the transfer")
+            self._transfer_done()
         self.link = link
         self.client = client
-        self.vehicle = VehicleControl(link, on_message=self._ingest)
+        self.vehicle = VehicleControl(link, on_message=self._feed)
 
     def pump(self, duration_s: float) -> None:
-        """Receive for ``duration_s`` (wall): telemetry and traffic kept current. Returns early when
-        the daemon's plan worker finishes a plan, so the next tick takes the answer at once."""
+        """Receive for ``duration_s`` (wall): telemetry and traffic kept current, the transfer in
+        flight driven. Returns early when the daemon's plan worker finishes a plan, so the next tick
+        takes the answer at once."""
         end = self.wall() + duration_s
         worker = getattr(self.daemon, "worker", None)
         was_busy = bool(getattr(worker, "busy", False))
         while True:
             # while a plan runs, wake every 5 ms to see it finish (a re-plan's answer waits no longer)
-            msg = self.link.recv(max(0.0, min(0.005 if was_busy else 0.05, end - self.wall())))
-            if msg is not None:
-                for fn in self.on_message:
-                    fn(msg)
-            self._ingest()
+            wait = min(0.005 if was_busy else 0.05, end - self.wall())
+            if self.transfer is not None:  # and at the transfer's deadline (a resend, a give-up)
+                wait = min(wait, self.transfer.task.deadline_s - self.link.clock())
+            self._feed(self.link.recv(max(0.0, wait)))
             if self.wall() >= end or (was_busy and not getattr(worker, "busy", False)):
                 return
+
+    def _feed(self, msg) -> None:
+        """What one receive returned (a message or None), wherever the runner received it: to the
+        transfer in flight, to the listeners, telemetry and traffic to the table."""
+        t = self.transfer
+        if t is not None:
+            if msg is not None:
+                t.task.on_message(msg)
+            else:
+                t.task.on_tick()
+            if t.task.done:
+                self._transfer_done()
+        if msg is not None:
+            for fn in self.on_message:
+                fn(msg)
+        self._ingest()
 
     def _ingest(self) -> None:
         now = self.clock()
@@ -112,7 +158,7 @@ class Runner:
             if isinstance(a, Upload):
                 self._carry_out(a)
             else:
-                self._command_action(a)
+                self._command_action(a)  # at once, a transfer in flight or not (module docstring)
 
     def _command_action(self, a) -> None:
         """A safe action or a resume of the policy, as flight-mode changes (BRAKE/LOITER/HOLD/RTL/LAND,
@@ -155,40 +201,77 @@ class Runner:
             0, 0, 0, 0, 0, 0, 0, 0))
 
     def _carry_out(self, a) -> None:
-        """Upload (ACK timed), verify by read-back, set the current item; events; tell the daemon."""
+        """Start the transfer of ``a`` (an :class:`Upload`): upload (ACK timed), verify by read-back,
+        set the current item. It runs on in :meth:`pump`; when it ends the daemon is told
+        (``upload_done``) and the ``upload`` (and ``replan``) events are written. A client without
+        step generators (the dry run's) completes at once."""
         assert self.daemon is not None
-        ok, detail, verified, ack_s = True, "", False, None
-        t0 = self.wall()
-        try:
-            replace = getattr(self.client, "replace", None)  # in flight: only the changed items (link/client.py)
-            if replace is not None and a.reason != "initial":
-                outcome = replace(a.mission, current_seq=self.link.telemetry.state.mission_seq)
-            else:
-                outcome = self.client.upload(a.mission, verify=False)
-            ack_s = self.wall() - t0
-            if not self.dry_run:
-                if not getattr(outcome, "ack_lost", False):  # (a lost ACK was verified by upload itself)
-                    self.client.verify(a.mission.items, autopilot=a.mission.autopilot)
-                verified = True
-            # the DO items before the first new waypoint (DO_CHANGE_SPEED) run too: planned speed
-            self.client.set_current(resume_seq(a.mission.items, a.first_seq))
-        except LinkError as exc:  # MissionTransferError included
-            ok, detail = False, str(exc)
-            res = getattr(exc, "result", None)
-            rname = str(getattr(res, "name", "link_error")).lower()
+        if self.transfer is not None:  # the daemon asks for one upload at a time: finish the last first
+            log.warning("an upload was asked for while one is in flight: finishing that one first")
+            self.finish_transfer()
+        t = _Transfer(action=a, t0=self.wall())
+        steps = self._transfer_steps(t)
+        start = getattr(self.client, "start", None)
+        t.task = start(steps) if start is not None else _InlineTask(steps)
+        self.transfer = t
+        if t.task.done:
+            self._transfer_done()
+
+    def _transfer_steps(self, t: "_Transfer"):
+        """The transfer as one step generator (link/client.py): upload or in-flight replace, the
+        read-back, the current item. A client without step generators is called directly."""
+        a, c = t.action, self.client
+        if a.reason != "initial" and hasattr(c, "replace"):  # in flight: only the changed items (link/client.py)
+            outcome = yield from _steps(c, "replace", a.mission, current_seq=self.link.telemetry.state.mission_seq)
+        else:
+            outcome = yield from _steps(c, "upload", a.mission, verify=False)
+        t.ack_s = self.wall() - t.t0
+        if not self.dry_run:
+            if not getattr(outcome, "ack_lost", False):  # (a lost ACK was verified by upload itself)
+                yield from _steps(c, "verify", a.mission.items, autopilot=a.mission.autopilot)
+            t.verified = True
+        # the DO items before the first new waypoint (DO_CHANGE_SPEED) run too: planned speed
+        yield from _steps(c, "set_current", resume_seq(a.mission.items, a.first_seq))
+
+    def _transfer_done(self) -> None:
+        """The transfer in flight has ended: tell the daemon, write the events."""
+        t, self.transfer = self.transfer, None
+        assert t is not None and t.task.done and self.daemon is not None
+        a = t.action
+        exc = t.task.error
+        ok = exc is None
+        detail = "" if ok else str(exc)
+        rname = "ok" if ok else str(getattr(getattr(exc, "result", None), "name", "link_error")).lower()
         self._ingest()
         self.daemon.upload_done(self.clock(), ok, self.link.telemetry.state, detail)
         if ok:
             self.uploads += 1
-        self.events("upload", reason=a.reason, result="ok" if ok else rname, items=len(a.mission.items),
-                    time_s=self.wall() - t0, ack_s=ack_s, verified=verified, dry_run=self.dry_run,
+        self.events("upload", reason=a.reason, result=rname, items=len(a.mission.items),
+                    time_s=self.wall() - t.t0, ack_s=t.ack_s, verified=t.verified, dry_run=self.dry_run,
                     first_seq=a.first_seq, error=detail or None, route=mission_route(a.mission))
         if ok and a.reason in ("replan", "retry") and self._trigger_wall is not None:
             self.events("replan", reason=getattr(self.daemon, "last_replan_reason", "") or "HIGH threat",
-                        trigger_to_ack_s=(t0 + (ack_s or 0.0)) - self._trigger_wall, items=len(a.mission.items))
+                        trigger_to_ack_s=(t.t0 + (t.ack_s or 0.0)) - self._trigger_wall, items=len(a.mission.items))
             self._trigger_wall = None
         elif ok:
             self._trigger_wall = None
+
+    def finish_transfer(self, timeout_s: float = 60.0) -> None:
+        """Drive the transfer in flight to its end (blocking; before a stop or an operator command).
+        The transfer's own deadline ends it first; ``timeout_s`` (wall) cancels it otherwise."""
+        end = self.wall() + timeout_s
+        try:
+            while self.transfer is not None:
+                if self.wall() >= end:
+                    self.transfer.task.cancel(f"not finished within {timeout_s:g} s")
+                    self._transfer_done()
+                    return
+                self._feed(self.link.recv(max(0.0, min(0.05, self.transfer.task.deadline_s - self.link.clock()))))
+        except LinkError as exc:  # the link went away under it
+            if self.transfer is not None:
+                self.transfer.task.abandon(str(exc))
+                self._transfer_done()
+            raise
 
     def run(self, *, max_time_s: float | None = None, until_mission: bool = False) -> RunSummary:
         """Tick until DONE (or, with ``until_mission``, until a mission is on the vehicle), or
@@ -203,6 +286,7 @@ class Runner:
                 break
             self.tick()
             self.pump(self.tick_s)
+        self.finish_transfer()
         c = self.daemon.counters
         return RunSummary(state=self.daemon.state.value, uploads=self.uploads, replans_uploaded=c.replans_uploaded,
                           replans_rejected=c.replans_rejected, uploads_failed=c.uploads_failed,
@@ -218,6 +302,7 @@ class Runner:
         (:meth:`VehicleControl.start_mission`: the sequence real ArduPilot needs, PX4's as the fake
         autopilot models it); LinkError when refused."""
         assert self.daemon is not None and self.daemon.active is not None
+        self.finish_transfer()  # the start sequence sets the current item: one transfer at a time
         active = self.daemon.active
         self.vehicle.start_mission(self.client, active.mission, is_air=is_air,
                                    first_seq=resume_seq(active.mission.items, active.first_seq))
@@ -229,3 +314,50 @@ def mission_route(mission) -> list[list[float]]:
 
     return [[round(e7_to_deg(it.x), 7), round(e7_to_deg(it.y), 7), round(float(it.z), 1)]
             for it in mission.route_items if it.command < 95 and not (it.x == 0 and it.y == 0)]
+
+
+@dataclass(slots=True, kw_only=True, eq=False)
+class _Transfer:
+    """The upload in flight: the daemon's action, its task, its times (wall)."""
+
+    action: Upload
+    t0: float
+    task: Any = None  #: a link.client.MissionTask (or an _InlineTask)
+    ack_s: float | None = None  #: wall time from the start to the MISSION_ACK of the upload/writes
+    verified: bool = False
+
+
+class _InlineTask:
+    """A step generator of a client that has no :meth:`start` (the dry run's): run through at once
+    (such a client never waits)."""
+
+    def __init__(self, steps) -> None:
+        self.error: MissionTransferError | LinkError | None = None
+        self.deadline_s = float("inf")
+        try:
+            for _ in steps:
+                raise RuntimeError("a client without start() cannot wait for the vehicle")
+        except LinkError as exc:
+            self.error = exc
+        self.done = True
+
+    def on_message(self, msg) -> None:
+        pass
+
+    def on_tick(self) -> None:
+        pass
+
+    def cancel(self, why: str = "") -> None:
+        pass
+
+    def abandon(self, why: str) -> None:
+        pass
+
+
+def _steps(client, name: str, *args, **kw):
+    """``client.<name>_steps(...)`` (yield from it), or for a client without step generators the
+    blocking ``client.<name>(...)``, called once."""
+    gen = getattr(client, f"{name}_steps", None)
+    if gen is not None:
+        return (yield from gen(*args, **kw))
+    return getattr(client, name)(*args, **kw)

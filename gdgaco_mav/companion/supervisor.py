@@ -9,9 +9,11 @@
 3. terrain around start, via points and goal; the planner (one leg, or
    :class:`~gdgaco_mav.companion.intent.ViaPlanner`), with the calibrated energy model from the
    state directory when one was saved; the daemon (the policy) with the event sink;
-4. the loop: :meth:`Runner.tick` (policy step, uploads with events), :meth:`Runner.pump`, then
-   position/progress events, energy samples, STATUSTEXT; between two ticks the stop flag
-   (SIGTERM/SIGINT) and ``max_time_s`` are checked, never inside a transfer;
+4. the loop: :meth:`Runner.tick` (policy step; starts an upload), :meth:`Runner.pump` (drives the
+   transfer in flight; upload events when it ends), then position/progress events, energy
+   samples, STATUSTEXT — while a transfer runs too; between two ticks the stop flag
+   (SIGTERM/SIGINT) and ``max_time_s`` are checked; a stop lets the transfer in flight finish
+   first (:meth:`Runner.finish_transfer`);
 5. a dropped link (TCP closed, or no heartbeat for ``link_timeout_s``): ``reconnect`` events,
    reopen with back-off, then the mission on the vehicle is read back and compared with the
    daemon's: the same → carry on watching it; different or gone → the daemon's mission is
@@ -534,6 +536,11 @@ class CompanionService:
         d = self.daemon
         c = d.counters if d is not None else None
         self.stop_reason = reason
+        if self.runner is not None and self.runner.transfer is not None:
+            try:  # a stop between transfers: the one in flight ends first (its own deadline bounds it)
+                self.runner.finish_transfer()
+            except LinkError:
+                pass  # the link is gone: the transfer was reported failed
         self.events("done", reason=reason, state=d.state.value if d is not None else "idle",
                     uploads=self.runner.uploads if self.runner is not None else 0,
                     replans=c.replans_uploaded if c else 0, replans_rejected=c.replans_rejected if c else 0,

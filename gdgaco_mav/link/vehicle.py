@@ -152,10 +152,11 @@ class StartTimings:
 class VehicleControl:
     """Commands to one vehicle over ``link`` (a :class:`~gdgaco_mav.link.connection.MavlinkLink`).
 
-    ``on_message`` is called after every receive while waiting (the runner passes its ingest,
-    so traffic keeps flowing into its table during a command)."""
+    ``on_message`` is called with what every receive while waiting returned (a message or None;
+    the runner passes its own feed, so traffic keeps flowing into its table and a mission
+    transfer in flight keeps going during a command)."""
 
-    def __init__(self, link: Any, *, on_message: Callable[[], None] | None = None,
+    def __init__(self, link: Any, *, on_message: Callable[[Any], None] | None = None,
                  autopilot: str | None = None) -> None:
         self.link = link
         self.on_message = on_message
@@ -180,7 +181,7 @@ class VehicleControl:
             self.texts = (self.texts + [text])[-50:]
             log.info("vehicle: %s", text)
         if self.on_message is not None:
-            self.on_message()
+            self.on_message(msg)
         return msg
 
     def wait(self, duration_s: float) -> None:
