@@ -66,8 +66,9 @@ def _endpoints(terrain, profile, corners):
 def _scipy_dijkstra(problem):
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
-    rows, dirs = np.nonzero(problem.nbr >= 0)
-    g = csr_matrix((problem.cost[rows, dirs], (rows, problem.nbr[rows, dirs])),
+    nbr = problem.neighbour_table()  # the benchmark's reference only: the planners hold no table
+    rows, dirs = np.nonzero(nbr >= 0)
+    g = csr_matrix((problem.cost[rows, dirs], (rows, nbr[rows, dirs])),
                    shape=(problem.n_nodes, problem.n_nodes))
     t0 = time.perf_counter()
     dist = dijkstra(g, indices=problem.start, min_only=True)
@@ -176,7 +177,7 @@ def air_bench(seeds):
     t0 = time.perf_counter()
     p = build_problem(t, copter, xy(3, 3), xy(96, 96), obstacles=obstacles)
     build_s = time.perf_counter() - t0
-    mem_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
+    mem_mb = p.graph_nbytes / 2 ** 20
     ref = plan(p, planner="astar")
     rows = _runs(p, p.params, seeds, ref)
     s = _summary(rows)
@@ -278,7 +279,7 @@ def full_tile(seeds_n: int, tile: str):
     p._cache.clear()
     p.cost_to_go()
     h_s = time.perf_counter() - t0
-    graph_mb = sum(a.nbytes for a in (p.nbr, p.cost, p.energy_j, p.node_z_m, p.clearance_m)) / 2 ** 20
+    graph_mb = p.graph_nbytes / 2 ** 20
     ref = plan(p, planner="astar")
     rows = _runs(p, PlannerParams(), list(range(seeds_n)), ref)
     rss_planned = rss()

@@ -7,6 +7,11 @@ Pheromone is evaporated lazily: ``tau[i, :]`` is exact at the end of iteration `
 value at the end of iteration ``t`` is ``max(tau_min, tau[i, :] * (1 - rho) ** (t - last[i]))``
 (identical to evaporating and clamping every edge every iteration, since only the lower bound
 can bind while a node is untouched). Only the nodes the ants visit are touched.
+
+The graph is ``cost`` and the offsets ``off`` (no neighbour table, see ``_graph_kernels``); edge
+energies come from the energy model (``ev``, :func:`~gdgaco_mav.plan._graph_kernels.edge_energy`;
+an empty ``ev`` means no energy term, as MACO's pheromone sees it); ``clearance`` may be empty
+(no static obstacles).
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ import math
 import numpy as np
 from numba import njit
 
-from gdgaco_mav.plan._graph_kernels import edge_length, moving_edge_distance, node_xy
+from gdgaco_mav.plan._graph_kernels import (clearance_at, edge_dir, edge_energy, edge_length, moving_edge_distance,
+                                            node_xy)
 
 INF = math.inf
 
@@ -42,7 +48,7 @@ def sigmoid_gain(progress, lam):
 
 
 @njit(cache=True)
-def progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node_z, goal_xyz,
+def progress_values(i, cost, off, h, mode, nx, n_layers, x_min, y_max, res, node_z, goal_xyz,
                     clearance, sep_m, obs_weight, out):
     """Eq. 18 progress of every neighbour j of i (``out[d]``, +inf where no edge).
 
@@ -50,28 +56,32 @@ def progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node
     paper:   ``(delta_jDest + p_obs_j) / d_iDest`` with delta and d the eq. 11 distances and
              ``p_obs_j = obs_weight * res * min(1, sep / clearance_j)`` the obstacle term.
     """
-    deg = nbr.shape[1]
+    deg = cost.shape[1]
     if mode == MODE_DEFAULT:
         hi = h[i]
         for d in range(deg):
-            j = nbr[i, d]
-            if j < 0 or hi <= 0.0 or not h[j] < INF:
+            c = cost[i, d]
+            if not c < INF or hi <= 0.0:
+                out[d] = INF
+                continue
+            j = i + off[d]
+            if not h[j] < INF:
                 out[d] = INF
             else:
-                out[d] = (cost[i, d] + h[j]) / hi
+                out[d] = (c + h[j]) / hi
     else:
         ix, iy = node_xy(i, nx, n_layers, x_min, y_max, res)
         di = math.sqrt((ix - goal_xyz[0]) ** 2 + (iy - goal_xyz[1]) ** 2 + (node_z[i] - goal_xyz[2]) ** 2)
         if di <= 0.0:
             di = 1e-9
         for d in range(deg):
-            j = nbr[i, d]
-            if j < 0:
+            if not cost[i, d] < INF:
                 out[d] = INF
                 continue
+            j = i + off[d]
             jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
             dj = math.sqrt((jx - goal_xyz[0]) ** 2 + (jy - goal_xyz[1]) ** 2 + (node_z[j] - goal_xyz[2]) ** 2)
-            cl = clearance[j]
+            cl = clearance_at(clearance, j)
             pen = 0.0
             if cl < INF:
                 pen = obs_weight * res * min(1.0, sep_m / max(cl, 1e-9))
@@ -79,10 +89,10 @@ def progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node
 
 
 @njit(cache=True)
-def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay, tau_min,
+def construct_ants(cost, off, planar, deg_count, h, tau, last, it, decay, tau_min,
                    start, goal, mode, alpha, beta, nx, n_layers, x_min, y_max, res, node_z,
                    mov, sep_m, speed_m_s, t0_s, rng_state, stamp, stamp0,
-                   trails, trail_dirs, trail_len, reached, ant_cost, ant_len, ant_energy):
+                   trails, trail_dirs, trail_len, reached, ant_cost, ant_len):
     """Forward moves of every ant (eq. 22 node transition probability).
 
     Ant k walks from ``start`` choosing among allowed, unvisited neighbours j with probability
@@ -91,9 +101,11 @@ def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay
     mode and ``1 / (c_ij + regret_ij)`` in default mode (regret = c_ij + h_j - h_i >= 0). A
     neighbour is not allowed if a moving obstacle is within ``sep_m`` of it at the ant's arrival
     time. An ant stops at the goal, at a dead end, or after ``trails.shape[1] - 1`` steps.
+    Its objective and length are summed; its energy is not (the colony ranks ants by objective,
+    and the result prices the best path's energy once).
     """
     n_ants, max_nodes = trails.shape
-    deg = nbr.shape[1]
+    deg = cost.shape[1]
     w = np.empty(deg)
     has_mov = mov.shape[0] > 0
     fast = alpha == 1.0 and beta == 2.0
@@ -105,15 +117,17 @@ def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay
         nsteps = 0
         c_acc = 0.0
         l_acc = 0.0
-        e_acc = 0.0
         ok = False
         while nsteps < max_nodes - 1:
             total = 0.0
             fdecay = decay[it - 1 - last[cur]]
             for d in range(deg):
-                j = nbr[cur, d]
                 w[d] = 0.0
-                if j < 0 or stamp[j] == s:
+                c = cost[cur, d]
+                if not c < INF:
+                    continue
+                j = cur + off[d]
+                if stamp[j] == s:
                     continue
                 if has_mov:
                     jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
@@ -125,12 +139,12 @@ def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay
                 if j == goal:
                     nfac = 1.0
                 else:
-                    nj = deg_count[j] - 1
+                    nj = np.int64(deg_count[j]) - 1
                     nfac = nj / (nj + 1.0)
                     if nfac <= 0.0:
                         continue
                 if mode == MODE_DEFAULT:
-                    eta = 1.0 / (2.0 * cost[cur, d] + h[j] - h[cur] + 1e-12)
+                    eta = 1.0 / (2.0 * c + h[j] - h[cur] + 1e-12)
                 else:
                     eta = 1.0 / edge_length(planar, node_z, cur, j, d)
                 ta = tau[cur, d] * fdecay  # as of the end of iteration it - 1 (lazy evaporation)
@@ -153,11 +167,10 @@ def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay
                     acc += w[d]
                     if u < acc:
                         break
-            j = nbr[cur, pick]
+            j = cur + off[pick]
             trail_dirs[k, nsteps] = pick
             c_acc += cost[cur, pick]
             l_acc += edge_length(planar, node_z, cur, j, pick)
-            e_acc += energy[cur, pick]
             nsteps += 1
             trails[k, nsteps] = j
             stamp[j] = s
@@ -169,7 +182,6 @@ def construct_ants(nbr, cost, planar, energy, deg_count, h, tau, last, it, decay
         reached[k] = ok
         ant_cost[k] = c_acc
         ant_len[k] = l_acc
-        ant_energy[k] = e_acc
 
 
 @njit(cache=True, inline="always")
@@ -186,7 +198,7 @@ def _touch(tau, last, i, it, decay, tau_min, rho):
 
 
 @njit(cache=True)
-def update_pheromone(nbr, cost, planar, energy, h, clearance, tau, last, it, decay, tau_min, tau_max,
+def update_pheromone(cost, off, planar, ev, h, clearance, tau, last, it, decay, tau_min, tau_max,
                      rho, lam, gain_on, mode, trails, trail_dirs, trail_len, reached, ant_cost,
                      quality_ref, d_ref, e_ref, sep_m, obs_weight, nx, n_layers, x_min, y_max, res,
                      node_z, goal_xyz, goal, elite_trail, elite_dirs, elite_len, elite_weight, visits):
@@ -204,7 +216,7 @@ def update_pheromone(nbr, cost, planar, energy, h, clearance, tau, last, it, dec
     ``visits`` is an int32 scratch array of the node count, all zeros (left all zeros).
     """
     n_ants = trails.shape[0]
-    deg = nbr.shape[1]
+    deg = cost.shape[1]
     prog = np.empty(deg)
     # evaporation of touched nodes
     for k in range(n_ants):
@@ -233,11 +245,12 @@ def update_pheromone(nbr, cost, planar, energy, h, clearance, tau, last, it, dec
             else:
                 i = elite_trail[s]
                 d = elite_dirs[s]
-            cl = clearance[i]
+            j = i + off[d]
+            cl = clearance_at(clearance, i)
             obs_term = 1.0 if not cl < INF else cl / (cl + sep_m)
-            e = energy[i, d]
+            e = edge_energy(ev, planar, node_z, i, j, d)
             e_term = e_ref / e if e > 0.0 else 1.0
-            tau[i, d] += q * (d_ref / edge_length(planar, node_z, i, nbr[i, d], d) + e_term + obs_term) / 3.0
+            tau[i, d] += q * (d_ref / edge_length(planar, node_z, i, j, d) + e_term + obs_term) / 3.0
     # gain eq. 18-21 on every ant's trail: a node passed by c ants gets c times its gain, computed
     # once (the gain of a node does not depend on the ant)
     if gain_on:
@@ -253,7 +266,7 @@ def update_pheromone(nbr, cost, planar, energy, h, clearance, tau, last, it, dec
                 visits[i] = 0
                 if i == goal:
                     continue
-                progress_values(i, nbr, cost, h, mode, nx, n_layers, x_min, y_max, res, node_z,
+                progress_values(i, cost, off, h, mode, nx, n_layers, x_min, y_max, res, node_z,
                                 goal_xyz, clearance, sep_m, obs_weight, prog)
                 best = INF
                 for d in range(deg):
@@ -312,8 +325,8 @@ def materialise(tau, last, it, decay, tau_min, out, tau_max=INF):
 
 
 @njit(cache=True)
-def tail_repair(nbr, cost, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_s, nx, n_layers, x_min, y_max,
-                res, node_z, stamp, stamp_id, out):
+def tail_repair(cost, off, dirs, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_s, nx, n_layers, x_min,
+                y_max, res, node_z, stamp, stamp_id, out):
     """Local search on one ant's path (``trail[:m]``, start to goal) around moving obstacles.
 
     For each k, keep the path up to node k and complete it by a time-aware greedy descent of the
@@ -323,17 +336,16 @@ def tail_repair(nbr, cost, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
     obstacle costs exactly ``h``, and no later k can then do better (``h`` is a cost-to-go), so
     the scan stops there.
     """
-    deg = nbr.shape[1]
+    deg = cost.shape[1]
     max_nodes = out.shape[0]
     pre_c = 0.0
     pre_l = 0.0
     total_in = 0.0
     for s in range(m - 1):
         i = trail[s]
-        for d in range(deg):
-            if nbr[i, d] == trail[s + 1]:
-                total_in += cost[i, d]
-                break
+        d = edge_dir(cost, dirs, nx, n_layers, i, trail[s + 1])
+        if d >= 0:
+            total_in += cost[i, d]
     best_total = total_in * (1.0 - 1e-12)
     best_len = 0
     work = np.empty(max_nodes, dtype=np.int64)
@@ -341,11 +353,10 @@ def tail_repair(nbr, cost, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
     for k in range(m - 1):
         if k > 0:
             i = trail[k - 1]
-            for d in range(deg):
-                if nbr[i, d] == trail[k]:
-                    pre_c += cost[i, d]
-                    pre_l += edge_length(planar, node_z, i, trail[k], d)
-                    break
+            d = edge_dir(cost, dirs, nx, n_layers, i, trail[k])
+            if d >= 0:
+                pre_c += cost[i, d]
+                pre_l += edge_length(planar, node_z, i, trail[k], d)
         if pre_c + h[trail[k]] >= best_total:
             continue
         sid += 1
@@ -366,10 +377,11 @@ def tail_repair(nbr, cost, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
             best_v = INF
             best_plain = INF
             for d in range(deg):
-                j = nbr[cur, d]
-                if j < 0:
+                c = cost[cur, d]
+                if not c < INF:
                     continue
-                v = cost[cur, d] + h[j]
+                j = cur + off[d]
+                v = c + h[j]
                 if v < best_plain:
                     best_plain = v
                 if stamp[j] == sid:
@@ -388,7 +400,7 @@ def tail_repair(nbr, cost, planar, h, trail, m, goal, mov, sep_m, speed_m_s, t0_
                 break
             if best_v > best_plain:
                 met = True
-            j = nbr[cur, pick]
+            j = cur + off[pick]
             c_acc += cost[cur, pick]
             l_acc += edge_length(planar, node_z, cur, j, pick)
             stamp[j] = sid

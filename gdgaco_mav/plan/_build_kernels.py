@@ -10,11 +10,10 @@ Nodes are ``(row * nx + col) * L + layer``; ``dirs[d] = (dr, dc, dl)``.
   across the edge (the bilinear surface's gradient, perpendicular to the edge) stay inside the
   vehicle's limits, eq. 4 between the end points is inside the band, and (optionally) no sample
   touches a filled void.
-* :func:`edge_geometry` fills ``nbr[i, d]`` (neighbour id, or -1 when off the grid, not
-  traversable at either end, or refused by the terrain check) and the rise and surface length
-  of every edge (eq. 3/4) in direction-major arrays (so that the energy model can be applied to
-  one contiguous direction at a time);
-* :func:`edge_cost` combines length and energy into the edge objective, row by row.
+* :func:`edge_costs` fills the edge objective ``cost[i, d]`` (+inf where there is no edge: off
+  the grid, not traversable at either end, or refused by the terrain check) from the surface
+  length (eq. 3) and the energy model, and the out-degree of every node. No neighbour table and
+  no energy table are kept (see ``_graph_kernels``).
 
 ``tests/plan/test_problem.py`` compares each kernel with a slow numpy reference.
 """
@@ -25,6 +24,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from gdgaco_mav.plan._graph_kernels import edge_energy
 
 
 @njit(cache=True)
@@ -263,54 +264,39 @@ def ground_terrain_ok(height, void, use_void, uu, vv, jac, gentle, ny, nx, dirs,
 
 
 @njit(cache=True)
-def edge_geometry(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs, res,
-                  nbr, dz_t, length_t, first):
-    """Nodes ``first .. first + dz_t.shape[1] - 1``; ``dz_t[d, i - first]``, ``length_t[d, i - first]``."""
+def edge_costs(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs, planar, ev, phi, has_phi, g1, g2, w, e_ref,
+               cost, deg_count):
+    """``cost[i, d] = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` for the edge (i, d) → j,
+    +inf where there is no edge (off the grid or the layers, not traversable at either end, or
+    refused by the terrain check); ``d`` is the surface length (eq. 3) and ``E`` the edge energy
+    (``_graph_kernels.edge_energy``, both as float32), ``deg_count[i]`` the edges leaving i."""
     n_dirs = dirs.shape[0]
-    for i in range(first, first + dz_t.shape[1]):
-        o = i - first
+    for i in range(cost.shape[0]):
         cell = i // n_layers
         layer = i - cell * n_layers
         r = cell // nx
         c = cell - r * nx
+        count = 0
         for d in range(n_dirs):
-            dr = dirs[d, 0]
-            dc = dirs[d, 1]
-            planar = res * math.sqrt(dr * dr + dc * dc)
-            dz_t[d, o] = 0.0
-            length_t[d, o] = planar
-            r2 = r + dr
-            c2 = c + dc
+            r2 = r + dirs[d, 0]
+            c2 = c + dirs[d, 1]
             l2 = layer + dirs[d, 2]
             if r2 < 0 or r2 >= ny or c2 < 0 or c2 >= nx or l2 < 0 or l2 >= n_layers:
-                nbr[i, d] = -1
+                cost[i, d] = np.inf
                 continue
             j = (r2 * nx + c2) * n_layers + l2
             if not (traversable[i] and traversable[j] and terrain_ok[i, d]):
-                nbr[i, d] = -1
-                continue
-            nbr[i, d] = j
-            h = node_z[j] - node_z[i]
-            dz_t[d, o] = h
-            length_t[d, o] = math.sqrt(planar * planar + h * h)
-
-
-@njit(cache=True)
-def edge_cost(nbr, length_t, energy32, phi, has_phi, g1, g2, w, e_ref, cost, first):
-    """``c = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` (+inf where there is no edge),
-    for the nodes ``first .. first + length_t.shape[1] - 1``."""
-    n_dirs = nbr.shape[1]
-    for i in range(first, first + length_t.shape[1]):
-        for d in range(n_dirs):
-            j = nbr[i, d]
-            ln = length_t[d, i - first]
-            en = energy32[i, d]
-            if j < 0:
                 cost[i, d] = np.inf
                 continue
+            h = node_z[j] - node_z[i]
+            p = planar[d]
+            ln = np.float32(math.sqrt(p * p + h * h))
+            en = edge_energy(ev, planar, node_z, i, j, d)
             e = en if en > 0.0 else 0.0
-            c = g2 * ((1.0 - w) * ln + w * e / e_ref)
+            cc = g2 * ((1.0 - w) * ln + w * e / e_ref)
             if has_phi:
-                c += g1 * ln * phi[j]
+                cc += g1 * ln * phi[j]
             lo = 1e-9 * ln
-            cost[i, d] = c if c > lo else lo
+            cost[i, d] = cc if cc > lo else lo
+            count += 1
+        deg_count[i] = count

@@ -1,12 +1,21 @@
 """Numba kernels on the planner's fixed-degree graph (arrays and scalars only).
 
-The graph is held as ``nbr[n, D]`` (int32 neighbour node id, -1 where there is no allowed edge)
-and ``cost[n, D]`` (float32, the objective of an edge; +inf where there is no edge; sums of costs
-are accumulated in float64). The
-neighbour structure is symmetric: ``nbr[i, d] == j`` iff ``nbr[j, opp[d]] == i``.
+The graph is held as ``cost[n, D]`` only (float32, the objective of an edge, +inf where there is
+no edge; sums of costs are accumulated in float64): there is no neighbour table. Node ids are
+``(row * nx + col) * L + layer``; the neighbour of i in direction d = (dr, dc, dl) is
+``i + off[d]`` with ``off[d] = (dr * nx + dc) * L + dl``, and the edge exists iff ``cost[i, d]``
+is finite. The builder puts +inf on every slot that leaves the grid or the layer stack, so a
+finite cost certifies that ``i + off[d]`` is i's real neighbour (no wrap-around at the borders):
+kernels test the cost **before** they use ``i + off[d]``. Two directions may share an offset (with
+2 layers, (0, 0, +1) and (0, +1, -1) both give +1), but at most one of them is an edge at a given
+node, so a finite cost is never ambiguous; :func:`edge_dir` finds the direction of a step from the
+cells of its two nodes.
 
-Node ids are ``(row * nx + col) * L + layer``; cell centres follow :class:`Terrain`:
-``x = x_min + (col + 0.5) res``, ``y = y_max - (row + 0.5) res``.
+Cell centres follow :class:`Terrain`: ``x = x_min + (col + 0.5) res``, ``y = y_max - (row + 0.5) res``.
+An edge's energy is not stored either: :func:`edge_energy` prices it with the vehicle's energy
+model (:func:`gdgaco_mav.energy.models.edge_energy_j`, its parameters passed as a vector ``ev``).
+Static clearances come as ``clearance[n]`` or an empty array when there are no static obstacles
+(every node then has clearance +inf: :func:`clearance_at`).
 
 Moving obstacles come as ``mov[m, 9]`` rows ``x, y, z, vx, vy, vz, radius, t0, height`` (height
 NaN for a sphere), the same geometry as :class:`gdgaco_mav.world.obstacles.MovingObstacle`.
@@ -18,6 +27,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from gdgaco_mav.energy.models import edge_energy_j
 
 INF = math.inf
 
@@ -100,6 +111,50 @@ def edge_length(planar, node_z, i, j, d):
     dz = node_z[j] - node_z[i]
     p = planar[d]
     return math.sqrt(p * p + dz * dz)
+
+
+@njit(cache=True, inline="always")
+def clearance_at(clearance, i):
+    """Static signed distance of node i (+inf when ``clearance`` is empty: no static obstacles)."""
+    return clearance[i] if clearance.shape[0] > 0 else INF
+
+
+@njit(cache=True)
+def edge_energy(ev, planar, node_z, i, j, d):
+    """Energy (J, a float32 value) of the edge (i, d) → j: the model of ``ev`` on the float32 rise
+    and surface length the edge objective was built from (``_build_kernels.edge_costs``), so the
+    colony's energy is exactly the one folded into ``cost``."""
+    h = node_z[j] - node_z[i]
+    p = planar[d]
+    length = np.float32(math.sqrt(p * p + h * h))
+    rise = np.float32(h)
+    return np.float32(edge_energy_j(ev, p, np.float64(rise), np.float64(length)))
+
+
+@njit(cache=True)
+def edge_energies(ev, planar, node_z, off, nodes, dirs, out):
+    """``out[k]``: :func:`edge_energy` of the edge (nodes[k], dirs[k]) (an edge of the graph)."""
+    for k in range(nodes.shape[0]):
+        i = nodes[k]
+        d = dirs[k]
+        out[k] = edge_energy(ev, planar, node_z, i, i + off[d], d)
+
+
+@njit(cache=True)
+def edge_dir(cost, dirs, nx, n_layers, i, j):
+    """Direction d of the step i → j from the cells and layers of i and j, or -1 when j is not a
+    neighbour of i or the edge (i, d) is not in the graph (infinite cost)."""
+    ci = i // n_layers
+    cj = j // n_layers
+    ri = ci // nx
+    rj = cj // nx
+    dr = rj - ri
+    dc = (cj - rj * nx) - (ci - ri * nx)
+    dl = (j - cj * n_layers) - (i - ci * n_layers)
+    for d in range(dirs.shape[0]):
+        if dirs[d, 0] == dr and dirs[d, 1] == dc and dirs[d, 2] == dl:
+            return d if cost[i, d] < INF else -1
+    return -1
 
 
 @njit(cache=True)
@@ -199,9 +254,12 @@ def moving_edge_distance(mov, t_i, xi, yi, zi, t_j, xj, yj, zj):
 
 # --- reverse Dijkstra: cost-to-go to the goal ---------------------------------------------------
 @njit(cache=True)
-def cost_to_go(nbr, cost, opp, goal):
-    """Exact cost-to-go ``h[i]`` (min objective from i to ``goal``), +inf where unreachable."""
-    n, deg = nbr.shape
+def cost_to_go(cost, off, opp, goal):
+    """Exact cost-to-go ``h[i]`` (min objective from i to ``goal``), +inf where unreachable.
+
+    Relaxes an edge i → j only when j → i is an edge too (the graph is symmetric by construction;
+    this keeps the field the same should a floating-point tie make an air edge one-way)."""
+    n, deg = cost.shape
     h = np.full(n, INF)
     heap = np.empty(n, dtype=np.int32)
     pos = np.full(n, -1, dtype=np.int32)
@@ -210,12 +268,13 @@ def cost_to_go(nbr, cost, opp, goal):
         j, size = _heap_pop(heap, pos, h, size)
         hj = h[j]
         for d in range(deg):
-            i = nbr[j, opp[d]]
-            if i < 0 or pos[i] == -2:
+            if not cost[j, opp[d]] < INF:
+                continue  # no edge j -> i
+            i = j + off[opp[d]]
+            ci = cost[i, d]
+            if pos[i] == -2 or not ci < INF:
                 continue
-            if nbr[i, d] != j:
-                continue
-            cand = hj + cost[i, d]
+            cand = hj + ci
             if cand < h[i]:
                 size = _heap_push_or_decrease(heap, pos, h, size, i, cand)
     return h
@@ -223,7 +282,7 @@ def cost_to_go(nbr, cost, opp, goal):
 
 # --- A* with time-aware moving obstacles -----------------------------------------------------
 @njit(cache=True)
-def astar(nbr, cost, planar, start, goal, h_scale, nx, n_layers, x_min, y_max, res, node_z,
+def astar(cost, off, planar, start, goal, h_scale, nx, n_layers, x_min, y_max, res, node_z,
           mov, sep_m, speed_m_s, t0_s):
     """A* from ``start`` to ``goal``; heuristic ``h_scale`` × planar distance (admissible).
 
@@ -231,7 +290,7 @@ def astar(nbr, cost, planar, start, goal, h_scale, nx, n_layers, x_min, y_max, r
     along it, the vehicle's times being ``t0_s + path length / speed_m_s`` of the path being relaxed. Returns
     ``(parent, g, expanded, rejected)``; ``g[goal]`` is +inf when the goal was not reached.
     """
-    n, deg = nbr.shape
+    n, deg = cost.shape
     has_mov = mov.shape[0] > 0
     g = np.full(n, INF)
     f = np.full(n, INF)
@@ -252,10 +311,13 @@ def astar(nbr, cost, planar, start, goal, h_scale, nx, n_layers, x_min, y_max, r
             break
         gi = g[i]
         for d in range(deg):
-            j = nbr[i, d]
-            if j < 0 or pos[j] == -2:
+            c = cost[i, d]
+            if not c < INF:
                 continue
-            cand = gi + cost[i, d]
+            j = i + off[d]
+            if pos[j] == -2:
+                continue
+            cand = gi + c
             if cand < g[j]:
                 jx, jy = node_xy(j, nx, n_layers, x_min, y_max, res)
                 if has_mov:
@@ -293,21 +355,17 @@ def trace_path(parent, start, goal):
 
 
 @njit(cache=True)
-def path_edges(nbr, nodes):
-    """Direction index of each step of a node path (-1 where two nodes are not neighbours)."""
+def path_edges(cost, dirs, nx, n_layers, nodes):
+    """Direction index of each step of a node path (-1 where a step is not an edge: :func:`edge_dir`)."""
     m = nodes.shape[0]
-    dirs = np.full(max(m - 1, 0), -1, dtype=np.int64)
+    out = np.full(max(m - 1, 0), -1, dtype=np.int64)
     for k in range(m - 1):
-        i = nodes[k]
-        for d in range(nbr.shape[1]):
-            if nbr[i, d] == nodes[k + 1]:
-                dirs[k] = d
-                break
-    return dirs
+        out[k] = edge_dir(cost, dirs, nx, n_layers, nodes[k], nodes[k + 1])
+    return out
 
 
 @njit(cache=True)
-def greedy_descent(nbr, cost, h, start, goal, max_nodes):
+def greedy_descent(cost, off, h, start, goal, max_nodes):
     """Follow ``argmin_j c_ij + h_j`` from ``start``: an optimal path when ``h`` is the exact
     cost-to-go. Returns the nodes (empty if the goal is not reached within ``max_nodes``)."""
     out = np.empty(max_nodes, dtype=np.int64)
@@ -319,10 +377,11 @@ def greedy_descent(nbr, cost, h, start, goal, max_nodes):
             return out[:0]
         best = INF
         pick = -1
-        for d in range(nbr.shape[1]):
-            j = nbr[cur, d]
-            if j >= 0:
-                v = cost[cur, d] + h[j]
+        for d in range(cost.shape[1]):
+            c = cost[cur, d]
+            if c < INF:
+                j = cur + off[d]
+                v = c + h[j]
                 if v < best:
                     best = v
                     pick = j

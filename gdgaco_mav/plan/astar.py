@@ -37,7 +37,7 @@ def plan_astar(problem: Problem, *, seed: int, t_start: float) -> PlanResult:
     """Optimal path by A*; moving obstacles rejected at the arrival time of the relaxed path."""
     t = problem.terrain
     parent, g, expanded, rejected = gk.astar(
-        problem.nbr, problem.cost, problem.planar_m, problem.start, problem.goal, heuristic_scale(problem),
+        problem.cost, problem.offsets, problem.planar_m, problem.start, problem.goal, heuristic_scale(problem),
         t.shape[1], problem.n_layers, t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m,
         problem.moving, problem.separation_m, problem.speed_m_s, problem.start_time_s)
     elapsed = time.perf_counter() - t_start

@@ -40,7 +40,7 @@ _MIN_STEPS = 256
 
 
 def _initial_pheromone(problem: Problem, params: PlannerParams, warm, tau_min: float, tau_max: float) -> np.ndarray:
-    shape = problem.nbr.shape
+    shape = problem.cost.shape
     if warm is not None and warm.pheromone is not None:
         if warm.pheromone.shape == shape:
             return np.clip(warm.pheromone, tau_min, tau_max, out=np.empty(shape, dtype=np.float32))
@@ -68,10 +68,10 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     elite_weight = 0.0 if paper else params.elite_weight
     t = problem.terrain
     ny, nx = t.shape
-    n, _deg = problem.nbr.shape
+    n, _deg = problem.cost.shape
     max_nodes = max(_MIN_STEPS, _STEPS_PER_SIDE * (ny + nx) * problem.n_layers)
     if not paper:
-        greedy = gk.greedy_descent(problem.nbr, problem.cost, h, problem.start, problem.goal, n)
+        greedy = gk.greedy_descent(problem.cost, problem.offsets, h, problem.start, problem.goal, n)
         max_nodes = max(max_nodes, 3 * len(greedy))
     max_nodes = min(max_nodes, n)
 
@@ -87,7 +87,6 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     reached = np.zeros(ants, dtype=np.bool_)
     ant_cost = np.zeros(ants)
     ant_len = np.zeros(ants)
-    ant_energy = np.zeros(ants)
     rng_state = np.array([rng.integers(1, 2 ** 63 - 1)], dtype=np.uint64)
     goal_xyz = problem.xyz_of(np.array([problem.goal]))[0].astype(np.float64)
     d_ref = float(t.resolution_m)
@@ -107,12 +106,12 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     it = 0
     stop = "iterations"
     for it in range(1, params.iterations + 1):
-        gk_args = (problem.nbr, problem.cost, problem.planar_m, problem.energy_j, problem.deg_count, h,
+        gk_args = (problem.cost, problem.offsets, problem.planar_m, problem.deg_count, h,
                    tau, last, it, decay, tau_min, problem.start, problem.goal, eta_mode, params.alpha, params.beta,
                    nx, problem.n_layers, t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m,
                    problem.moving, problem.separation_m, problem.speed_m_s, problem.start_time_s,
                    rng_state, stamp, 1 + (it - 1) * ants, trails, trail_dirs, trail_len, reached,
-                   ant_cost, ant_len, ant_energy)
+                   ant_cost, ant_len)
         ak.construct_ants(*gk_args)
         improved = False
         if reached.any():
@@ -122,8 +121,8 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
             cand_cost, cand = float(costs[k]), trails[k, :m]
             if local_search:
                 got, got_cost = ak.tail_repair(
-                    problem.nbr, problem.cost, problem.planar_m, h, trails[k], m, problem.goal, problem.moving,
-                    problem.separation_m, problem.speed_m_s, problem.start_time_s, nx, problem.n_layers,
+                    problem.cost, problem.offsets, problem.dirs, problem.planar_m, h, trails[k], m, problem.goal,
+                    problem.moving, problem.separation_m, problem.speed_m_s, problem.start_time_s, nx, problem.n_layers,
                     t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m, repair_stamp, repair_id, repair_out)
                 repair_id += m
                 if got > 0 and got_cost < cand_cost:
@@ -131,9 +130,10 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
             if cand_cost < best_cost - 1e-12 * max(1.0, abs(best_cost) if math.isfinite(best_cost) else 1.0):
                 best_cost = cand_cost
                 best_trail = cand.astype(np.int32)
-                best_dirs = gk.path_edges(problem.nbr, cand.astype(np.int64)).astype(np.int32)
+                best_dirs = gk.path_edges(problem.cost, problem.dirs, nx, problem.n_layers,
+                                          cand.astype(np.int64)).astype(np.int32)
                 improved = True
-        ak.update_pheromone(problem.nbr, problem.cost, problem.planar_m, problem.energy_j, h, problem.clearance_m,
+        ak.update_pheromone(problem.cost, problem.offsets, problem.planar_m, problem.energy_model, h, problem.clearance_m,
                             tau, last, it, decay, tau_min, tau_max, params.rho, params.gain_lambda, params.gain,
                             mode, trails, trail_dirs, trail_len, reached, ant_cost, lower_bound, d_ref, e_ref,
                             problem.separation_m, obs_weight, nx, problem.n_layers, t.x_min_m, t.y_max_m,

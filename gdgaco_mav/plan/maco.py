@@ -11,7 +11,6 @@ problem, so MACO is scored exactly like every other planner.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -24,9 +23,9 @@ from gdgaco_mav.plan.termination import Termination
 
 def pheromone_view(problem: Problem) -> Problem:
     """The problem as MACO's pheromone update sees it: no clearance and no energy (the same graph,
-    costs and cost-to-go cache otherwise)."""
-    return dataclasses.replace(problem, clearance_m=np.full(problem.n_nodes, math.inf),
-                               energy_j=np.zeros_like(problem.energy_j), _cache=problem._cache)
+    costs and cost-to-go cache otherwise; empty clearance and energy model are the kernels' "none",
+    so the view allocates nothing per node)."""
+    return dataclasses.replace(problem, clearance_m=np.zeros(0), energy_model=np.zeros(0), _cache=problem._cache)
 
 
 def plan_maco(problem: Problem, *, params: PlannerParams, seed: int, warm_start: PlanResult | None,

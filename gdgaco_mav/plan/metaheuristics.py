@@ -92,8 +92,7 @@ def decode(x, start_r, start_c, goal_r, goal_c, ny, nx, out):
 
 
 @njit(cache=True)
-def score_cells(cells, m, nbr, cost, planar, node_z, nx, x_min, y_max, res, mov, sep_m, speed_m_s, t0_s,
-                penalty):
+def score_cells(cells, m, cost, planar, node_z, nx, x_min, y_max, res, mov, sep_m, speed_m_s, t0_s, penalty):
     """Objective of a decoded route: edge costs, plus ``penalty`` per infeasible step.
 
     Returns (objective, infeasible steps). A step is infeasible when it has no edge (the target
@@ -106,8 +105,15 @@ def score_cells(cells, m, nbr, cost, planar, node_z, nx, x_min, y_max, res, mov,
     for s in range(m - 1):
         i = cells[s, 0] * nx + cells[s, 1]
         j = cells[s + 1, 0] * nx + cells[s + 1, 1]
-        d = _ground_dir(cells[s + 1, 0] - cells[s, 0], cells[s + 1, 1] - cells[s, 1])
-        if nbr[i, d] != j:
+        dr = cells[s + 1, 0] - cells[s, 0]
+        dc = cells[s + 1, 1] - cells[s, 1]
+        if max(abs(dr), abs(dc)) != 1:  # not a neighbour (decode never makes one)
+            total += penalty
+            bad += 1
+            l_acc += res * math.hypot(dr, dc)
+            continue
+        d = _ground_dir(dr, dc)
+        if not cost[i, d] < math.inf:  # no edge i -> j
             total += penalty
             bad += 1
             l_acc += planar[d]
@@ -126,11 +132,11 @@ def score_cells(cells, m, nbr, cost, planar, node_z, nx, x_min, y_max, res, mov,
 
 
 @njit(cache=True)
-def score_population(pop, start_r, start_c, goal_r, goal_c, ny, nx, nbr, cost, planar, node_z, x_min, y_max,
+def score_population(pop, start_r, start_c, goal_r, goal_c, ny, nx, cost, planar, node_z, x_min, y_max,
                      res, mov, sep_m, speed_m_s, t0_s, penalty, work, costs, bads):
     for p in range(pop.shape[0]):
         m = decode(pop[p], start_r, start_c, goal_r, goal_c, ny, nx, work)
-        c, b = score_cells(work, m, nbr, cost, planar, node_z, nx, x_min, y_max, res, mov, sep_m, speed_m_s,
+        c, b = score_cells(work, m, cost, planar, node_z, nx, x_min, y_max, res, mov, sep_m, speed_m_s,
                            t0_s, penalty)
         costs[p] = c
         bads[p] = b
@@ -171,7 +177,7 @@ class _Objective:
         p, t = self.p, self.p.terrain
         costs = np.empty(len(pop))
         bads = np.empty(len(pop), dtype=np.int64)
-        score_population(np.ascontiguousarray(pop, dtype=np.float64), *self.ends, self.ny, self.nx, p.nbr, p.cost,
+        score_population(np.ascontiguousarray(pop, dtype=np.float64), *self.ends, self.ny, self.nx, p.cost,
                          p.planar_m, p.node_z_m, t.x_min_m, t.y_max_m, self.res, p.moving, p.separation_m,
                          p.speed_m_s, p.start_time_s, self.penalty, self.work, costs, bads)
         self.evaluations += len(pop)
@@ -181,7 +187,7 @@ class _Objective:
         p, t = self.p, self.p.terrain
         m = decode(np.asarray(x, dtype=np.float64), *self.ends, self.ny, self.nx, self.work)
         cells = self.work[:m]
-        _c, bad = score_cells(cells, m, p.nbr, p.cost, p.planar_m, p.node_z_m, self.nx, t.x_min_m, t.y_max_m,
+        _c, bad = score_cells(cells, m, p.cost, p.planar_m, p.node_z_m, self.nx, t.x_min_m, t.y_max_m,
                               self.res, p.moving, p.separation_m, p.speed_m_s, p.start_time_s, self.penalty)
         return cells[:, 0] * self.nx + cells[:, 1], int(bad)
 
@@ -341,7 +347,7 @@ def plan_metaheuristic(problem: Problem, *, algorithm: str, params: PlannerParam
     if len(cut) < len(nodes):
         m = len(cut)
         cells = np.stack([cut // obj.nx, cut % obj.nx], axis=1)
-        _c, bad_cut = score_cells(cells, m, problem.nbr, problem.cost, problem.planar_m, problem.node_z_m, obj.nx,
+        _c, bad_cut = score_cells(cells, m, problem.cost, problem.planar_m, problem.node_z_m, obj.nx,
                                   problem.terrain.x_min_m, problem.terrain.y_max_m, obj.res, problem.moving,
                                   problem.separation_m, problem.speed_m_s, problem.start_time_s, obj.penalty)
         if bad_cut == 0:

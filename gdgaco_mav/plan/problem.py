@@ -28,6 +28,13 @@ Edge cost (the objective of eq. 13, made additive along the path, see ``docs/alg
 with ``w = energy_weight``, ``e_ref`` the energy per metre on flat ground / in level flight at
 cruise speed (so both target-seeking terms are in metres), ``sep = radius + clearance`` and
 ``clearance_j`` the signed distance of node j to the nearest static obstacle (eq. 10).
+
+Memory: the graph is the (n, D) float32 cost table and nothing else per edge. The neighbour of
+node i in direction d is ``i + offsets[d]`` where ``cost[i, d]`` is finite (there is no neighbour
+table: :meth:`Problem.neighbour_table` builds one for tests and reports), and an edge's energy is
+priced by the energy model when a planner needs it (there is no energy table either:
+:meth:`Problem.edge_energies`). On a full SRTM3 tile (907 643 nodes x 8) that is 29 MB instead of
+87 MB. ``clearance_m`` is empty when there are no static obstacles.
 """
 
 from __future__ import annotations
@@ -41,7 +48,8 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from gdgaco_mav.config import PlannerParams, VehicleProfile
-from gdgaco_mav.energy.models import ground_edge_energy_j, ground_edge_energy_rise_j, multirotor_edge_energy_j
+from gdgaco_mav.energy.models import (ground_edge_energy_j, ground_energy_vector, multirotor_edge_energy_j,
+                                      multirotor_energy_vector)
 from gdgaco_mav.errors import InvalidProblemError
 from gdgaco_mav.geo.slope import ground_leg
 from gdgaco_mav.geo.source import GROUND_STEP_PX, NEAREST_TIE_PX, SAMPLE_STEP_PX, dilate_max, surface_of
@@ -63,7 +71,7 @@ AIR_DIRS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in 
                      if (a, b, c) != (0, 0, 0)], dtype=np.int64)
 #: largest graph (nodes × degree) build_problem accepts (about 17 bytes per edge slot)
 MAX_EDGE_SLOTS = 16_000_000
-#: nodes per chunk when applying the (numpy) energy model
+#: nodes per chunk of the numpy steps of build_problem over all nodes
 _ENERGY_CHUNK = 1 << 17
 
 
@@ -91,15 +99,17 @@ class Problem:
     start_xy: tuple[float, float]
     goal_xy: tuple[float, float]
     start_time_s: float
-    nbr: np.ndarray = field(repr=False)  #: (n, D) int32 neighbour node id or -1
     cost: np.ndarray = field(repr=False)  #: (n, D) float32 edge objective, +inf where no edge
+    offsets: np.ndarray = field(repr=False)  #: (D,) int64 node id step of each direction (module docstring)
     planar_m: np.ndarray = field(repr=False)  #: (D,) planar run of each direction (eq. 1)
-    energy_j: np.ndarray = field(repr=False)  #: (n, D) float32 edge energy (eq. 9)
+    energy_model: np.ndarray = field(repr=False)  #: energy parameter vector (energy.models.edge_energy_j)
     opp: np.ndarray = field(repr=False)  #: (D,) index of the opposite direction
     dirs: np.ndarray = field(repr=False)  #: (D, 3) offsets (drow, dcol, dlayer)
-    deg_count: np.ndarray = field(repr=False)  #: (n,) number of allowed neighbours
+    deg_count: np.ndarray = field(repr=False)  #: (n,) uint8 number of allowed neighbours
     node_z_m: np.ndarray = field(repr=False)  #: (n,) float64 altitude AMSL of every node
-    clearance_m: np.ndarray = field(repr=False)  #: (n,) float64 static signed distance (inf: none)
+    #: (n,) float64 static signed distance, or empty when there are no static obstacles (+inf
+    #: everywhere): read it through :meth:`clearance_of`
+    clearance_m: np.ndarray = field(repr=False)
     traversable: np.ndarray = field(repr=False)  #: (n,) bool
     static_obstacles: tuple = ()
     moving_obstacles: tuple[MovingObstacle, ...] = ()
@@ -109,28 +119,77 @@ class Problem:
     e_ref_j_m: float = 1.0  #: energy per metre on the flat / level at cruise speed
     _cache: dict = field(default_factory=dict, repr=False)  #: cost-to-go fields per goal
 
-    # --- edge lengths (eq. 3), computed from the node heights rather than stored -------------
-    def edge_lengths(self, nodes: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        """Surface/flight length (m) of the edges (node, direction); eq. 3."""
+    # --- the implicit graph: neighbours, lengths (eq. 3) and energies, computed, not stored ----
+    def neighbours(self, nodes: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Node id at the other end of the edges (node, direction), -1 where there is no edge."""
         nodes = np.asarray(nodes, dtype=np.int64)
         dirs = np.asarray(dirs, dtype=np.int64)
-        j = self.nbr[nodes, dirs]
+        return np.where(np.isfinite(self.cost[nodes, dirs]), nodes + self.offsets[dirs], -1)
+
+    def neighbour_table(self) -> np.ndarray:
+        """(n, D) int32 neighbour node id or -1, built on each call (4 bytes per edge slot): for
+        tests and reports only. The planners and the daemon never build it; they step by
+        ``i + offsets[d]`` where ``cost[i, d]`` is finite."""
+        n = self.n_nodes
+        ids = np.arange(n, dtype=np.int64)[:, None] + self.offsets[None, :]
+        return np.where(np.isfinite(self.cost), ids, -1).astype(np.int32)
+
+    def edge_lengths(self, nodes: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Surface/flight length (m) of the edges (node, direction); eq. 3 (the planar run where
+        there is no edge)."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        dirs = np.asarray(dirs, dtype=np.int64)
+        j = self.neighbours(nodes, dirs)
         dz = np.where(j >= 0, self.node_z_m[np.maximum(j, 0)] - self.node_z_m[nodes], 0.0)
         return np.sqrt(self.planar_m[dirs] ** 2 + dz ** 2)
+
+    def edge_energies(self, nodes: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Energy (J, float64 of the float32 values the edge objective holds) of the edges
+        (node, direction), priced by the vehicle's energy model (eq. 5-9 / multirotor); every
+        (node, direction) must be an edge of the graph."""
+        nodes = np.ascontiguousarray(nodes, dtype=np.int64)
+        dirs = np.ascontiguousarray(dirs, dtype=np.int64)
+        if nodes.size and not np.isfinite(self.cost[nodes, dirs]).all():
+            raise ValueError("edge_energies: a (node, direction) pair is not an edge of the graph")
+        out = np.empty(nodes.shape[0], dtype=np.float32)
+        gk.edge_energies(self.energy_model, self.planar_m, self.node_z_m, self.offsets, nodes, dirs, out)
+        return out.astype(np.float64)
 
     @property
     def length_m(self) -> np.ndarray:
         """(n, D) float64 length of every edge slot (planar run where there is no edge); built on
         each access (about 8 bytes per slot), for tests and reports, not for the planners."""
-        n, n_dirs = self.nbr.shape
+        n, n_dirs = self.cost.shape
         nodes = np.repeat(np.arange(n), n_dirs)
         dirs = np.tile(np.arange(n_dirs), n)
         return self.edge_lengths(nodes, dirs).reshape(n, n_dirs)
 
+    def energy_table(self) -> np.ndarray:
+        """(n, D) float32 energy of every edge (NaN where there is no edge), built on each call:
+        for tests and reports, not for the planners."""
+        nodes, dirs = np.nonzero(np.isfinite(self.cost))
+        out = np.full(self.cost.shape, np.nan, dtype=np.float32)
+        out[nodes, dirs] = self.edge_energies(nodes, dirs)
+        return out
+
+    def clearance_of(self, nodes: np.ndarray) -> np.ndarray:
+        """(m,) float64 static signed distance of the nodes (+inf without static obstacles)."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        if self.clearance_m.size == 0:
+            return np.full(nodes.shape, np.inf)
+        return self.clearance_m[nodes].astype(np.float64)
+
+    @property
+    def graph_nbytes(self) -> int:
+        """Bytes of the per-node and per-edge arrays the problem holds (cost table, node heights,
+        clearances, degrees, traversability); the cost-to-go cache not included."""
+        return int(sum(a.nbytes for a in (self.cost, self.node_z_m, self.clearance_m, self.deg_count,
+                                           self.traversable)))
+
     # --- shape helpers ----------------------------------------------------------------------
     @property
     def n_nodes(self) -> int:
-        return int(self.nbr.shape[0])
+        return int(self.cost.shape[0])
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -166,7 +225,7 @@ class Problem:
         """Exact cost-to-go to the goal over the static graph (reverse Dijkstra, cached)."""
         h = self._cache.get(("h", self.goal))
         if h is None:
-            h = gk.cost_to_go(self.nbr, self.cost, self.opp, self.goal)
+            h = gk.cost_to_go(self.cost, self.offsets, self.opp, self.goal)
             self._cache[("h", self.goal)] = h
         return h
 
@@ -352,9 +411,10 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         xs = np.repeat(np.asarray(xs, float), n_layers)
         ys = np.repeat(np.asarray(ys, float), n_layers)
         clearance = np.asarray(static_signed_distance(static, xs, ys, node_z), dtype=np.float64)
+        traversable = clearance >= sep
     else:
-        clearance = np.full(n, np.inf)
-    traversable = clearance >= sep
+        clearance = np.zeros(0)  # no static obstacle: +inf everywhere (Problem.clearance_of)
+        traversable = np.ones(n, dtype=bool)
     terrain_ok = np.empty((n, len(dirs)), dtype=np.bool_)
     dirs_c = np.ascontiguousarray(dirs)
     if profile.is_air:
@@ -380,9 +440,8 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
 
     n_dirs = len(dirs)
     speed = float(veh.cruise_speed_m_s)
-    nbr = np.empty((n, n_dirs), dtype=np.int32)
     cost = np.empty((n, n_dirs), dtype=np.float32)
-    energy32 = np.empty((n, n_dirs), dtype=np.float32)
+    deg_count = np.empty(n, dtype=np.uint8)
     phi = (np.where(np.isfinite(clearance), np.minimum(1.0, sep / np.maximum(clearance, 1e-9)), 0.0)
            if static else np.zeros(1))
     if profile.is_air:
@@ -390,28 +449,17 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         mr = dict(speed_m_s=speed, climb_rate_m_s=air.climb_rate_m_s, descent_rate_m_s=air.descent_rate_m_s,
                   mass_kg=veh.mass_kg, params=profile.multirotor_energy)
         e_ref = float(multirotor_edge_energy_j(1.0, 0.0, **mr))
+        energy_model = multirotor_energy_vector(**mr)
     else:
         gp = dict(speed_m_s=speed, mass_kg=veh.mass_kg, params=profile.ground_energy)
         e_ref = float(ground_edge_energy_j(1.0, 0.0, **gp))
+        energy_model = ground_energy_vector(**gp)
     if not e_ref > 0:
         e_ref = 1.0
-    # one chunk of nodes at a time: geometry (numba), the numpy energy model per direction, then
-    # the edge objective, so that the temporaries stay small
-    for a in range(0, n, _ENERGY_CHUNK):
-        b = min(n, a + _ENERGY_CHUNK)
-        dz_t = np.empty((n_dirs, b - a), dtype=np.float32)
-        length_t = np.empty((n_dirs, b - a), dtype=np.float32)
-        bk.edge_geometry(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs_c, res, nbr, dz_t, length_t, a)
-        for d in range(n_dirs):
-            planar = res * math.hypot(int(dirs[d, 0]), int(dirs[d, 1]))
-            if profile.is_air:
-                energy32[a:b, d] = multirotor_edge_energy_j(planar, dz_t[d], **mr)
-            else:
-                energy32[a:b, d] = ground_edge_energy_rise_j(length_t[d], dz_t[d], **gp)  # = ground_edge_energy_j
-        bk.edge_cost(nbr, length_t, energy32, phi, bool(static), params.g1, params.g2, params.energy_weight, e_ref,
-                     cost, a)
+    planar = res * np.hypot(dirs[:, 0], dirs[:, 1]).astype(np.float64)
+    bk.edge_costs(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs_c, planar, energy_model, phi, bool(static),
+                  params.g1, params.g2, params.energy_weight, e_ref, cost, deg_count)
     del terrain_ok
-    deg_count = (nbr >= 0).sum(axis=1).astype(np.int32)
     traversable &= deg_count > 0  # a node no edge leaves cannot be used
 
     start = _node_for(terrain, profile, layers, start_xy, "start_xy")
@@ -420,9 +468,8 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         terrain=terrain, profile=profile, params=params, kind="air" if profile.is_air else "ground",
         n_layers=n_layers, layers_agl_m=layers, start=start, goal=goal,
         start_xy=(float(start_xy[0]), float(start_xy[1])), goal_xy=(float(goal_xy[0]), float(goal_xy[1])),
-        start_time_s=float(start_time_s), nbr=nbr, cost=cost, energy_j=energy32,
-        planar_m=res * np.hypot(dirs[:, 0], dirs[:, 1]).astype(np.float64),
-        opp=_opposites(dirs), dirs=dirs, deg_count=deg_count, node_z_m=node_z,
+        start_time_s=float(start_time_s), cost=cost, offsets=(dirs[:, 0] * nx + dirs[:, 1]) * n_layers + dirs[:, 2],
+        planar_m=planar, energy_model=energy_model, opp=_opposites(dirs), dirs=dirs, deg_count=deg_count, node_z_m=node_z,
         clearance_m=clearance, traversable=traversable, static_obstacles=static,
         moving_obstacles=moving, moving=_moving_array(moving), separation_m=sep, speed_m_s=speed,
         e_ref_j_m=e_ref)
@@ -436,8 +483,9 @@ def describe_unusable(problem: Problem, which: str) -> str:
     r, c = int(cell[0]), int(cell[1])
     t = problem.terrain
     parts = []
-    if not problem.clearance_m[node] >= problem.separation_m:
-        parts.append(f"within {problem.separation_m:g} m of an obstacle ({problem.clearance_m[node]:.1f} m)")
+    clear = float(problem.clearance_of(np.array([node]))[0])
+    if not clear >= problem.separation_m:
+        parts.append(f"within {problem.separation_m:g} m of an obstacle ({clear:.1f} m)")
     elif problem.kind == "ground":
         surf = surface_of(t)
         p = t.cell_center_xy(r, c)

@@ -61,7 +61,7 @@ def path_cost(problem, nodes: np.ndarray) -> float:
     nodes = np.asarray(nodes, dtype=np.int64)
     if len(nodes) < 2:
         return 0.0 if len(nodes) == 1 else math.inf
-    dirs = gk.path_edges(problem.nbr, nodes)
+    dirs = gk.path_edges(problem.cost, problem.dirs, problem.terrain.shape[1], problem.n_layers, nodes)
     if (dirs < 0).any():
         return math.inf
     return float(problem.cost[nodes[:-1], dirs].astype(np.float64).sum())
@@ -81,15 +81,15 @@ def path_result(problem, nodes: np.ndarray, *, status: PlanStatus, planner: str,
                 iterations: int, history=(), pheromone=None, reason: str = "") -> PlanResult:
     """A :class:`PlanResult` for a node path, with every metric computed from the problem."""
     nodes = np.asarray(nodes, dtype=np.int64)
-    dirs = gk.path_edges(problem.nbr, nodes)
+    dirs = gk.path_edges(problem.cost, problem.dirs, problem.terrain.shape[1], problem.n_layers, nodes)
     if (dirs < 0).any():
         raise AssertionError("planner produced a path with a step that is not an edge")  # a bug
     seg_len = problem.edge_lengths(nodes[:-1], dirs)
-    seg_e = problem.energy_j[nodes[:-1], dirs].astype(np.float64)
+    seg_e = problem.edge_energies(nodes[:-1], dirs)
     cum = np.concatenate([[0.0], np.cumsum(seg_len)])
     times = problem.start_time_s + cum / problem.speed_m_s
     xyz = problem.xyz_of(nodes)
-    clear = problem.clearance_m[nodes].astype(np.float64)
+    clear = problem.clearance_of(nodes)
     min_clear = float(clear.min()) if len(clear) else math.inf
     for ob in problem.moving_obstacles:
         d = np.asarray(ob.signed_distance_at(times, xyz[:, 0], xyz[:, 1], xyz[:, 2]), dtype=float)

@@ -1,7 +1,8 @@
 """Compile the planner's numba kernels once, so that they are cached on disk (``cache=True``).
 
 ``python -m gdgaco_mav.plan.warmup`` (run by ``make setup``) builds and plans tiny ground and
-air problems with a static and a moving obstacle, with GDGACO (cold and warm-started) and A*:
+air problems with a static and a moving obstacle, with GDGACO (cold and warm-started), A*, MACO
+and (ground) MGA:
 every kernel is compiled with the argument types real runs use, so a fresh clone's first
 ``gdgaco-mav plan`` only loads the cache. It prints the time it took (compilation, or loading an
 existing cache).
@@ -45,6 +46,9 @@ def warm_up() -> float:
             first = plan(p, planner="gdgaco", seed=0)
             plan(p.with_start((45.0, 15.0)), planner="gdgaco", seed=1, warm_start=first)
             plan(p, planner="astar")
+            plan(p, planner="maco", seed=0)  # the same kernels on the empty clearance/energy views
+            if not profile.is_air:
+                plan(p, planner="mga", seed=0)  # the population baselines' scoring kernels
     return time.perf_counter() - t0
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gdgaco_mav.config import PlannerParams
+from gdgaco_mav.energy.models import ground_edge_energy_rise_j
 from gdgaco_mav.plan import _aco_kernels as ak
 from gdgaco_mav.plan import build_problem, plan
 from gdgaco_mav.world.obstacles import Cylinder, MovingObstacle
@@ -47,17 +48,27 @@ def edge_blocked(p, i, j, t_i, t_j):
                for o in p.moving_obstacles) < p.separation_m
 
 
+def slow_energy(p, i, d):
+    """Edge energy from the numpy model (float64 rise and length)."""
+    j = int(p.neighbour_table()[i, d])
+    dz = float(p.node_z_m[j] - p.node_z_m[i])
+    length = math.hypot(float(p.planar_m[d]), dz)
+    return ground_edge_energy_rise_j(length, dz, speed_m_s=p.speed_m_s, mass_kg=p.profile.vehicle.mass_kg,
+                                     params=p.profile.ground_energy)
+
+
 def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
     """Eq. 22 written out: weights over allowed unvisited neighbours, roulette wheel."""
     lengths = p.length_m
+    nbr = p.neighbour_table()
     out = []
     for _ in range(n_ants):
         cur, visited, trail, l_acc, c_acc = p.start, {p.start}, [p.start], 0.0, 0.0
         ok = False
         while len(trail) < max_nodes:
             weights = []
-            for d in range(p.nbr.shape[1]):
-                j = int(p.nbr[cur, d])
+            for d in range(nbr.shape[1]):
+                j = int(nbr[cur, d])
                 if j < 0 or j in visited:
                     weights.append(0.0)
                     continue
@@ -89,7 +100,7 @@ def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
                         break
             c_acc += p.cost[cur, pick]
             l_acc += float(lengths[cur, pick])
-            cur = int(p.nbr[cur, pick])
+            cur = int(nbr[cur, pick])
             trail.append(cur)
             visited.add(cur)
             if cur == p.goal:
@@ -102,8 +113,9 @@ def slow_construct(p, h, tau, mode, alpha, beta, rng, n_ants, max_nodes):
 def slow_progress(p, h, i, mode, obs_weight):
     prog = []
     gx, gy, gz = node_xy(p, p.goal)
-    for d in range(p.nbr.shape[1]):
-        j = int(p.nbr[i, d])
+    nbr = p.neighbour_table()
+    for d in range(nbr.shape[1]):
+        j = int(nbr[i, d])
         if j < 0:
             prog.append(math.inf)
         elif mode == ak.MODE_DEFAULT:
@@ -112,8 +124,8 @@ def slow_progress(p, h, i, mode, obs_weight):
             xi, yi, zi = node_xy(p, i)
             xj, yj, zj = node_xy(p, j)
             di = math.dist((xi, yi, zi), (gx, gy, gz))
-            pen = 0.0 if not p.clearance_m[j] < math.inf else obs_weight * p.terrain.resolution_m * min(
-                1.0, p.separation_m / p.clearance_m[j])
+            cl = float(p.clearance_of([j])[0])
+            pen = 0.0 if not cl < math.inf else obs_weight * p.terrain.resolution_m * min(1.0, p.separation_m / cl)
             prog.append((math.dist((xj, yj, zj), (gx, gy, gz)) + pen) / di)
     return prog
 
@@ -122,6 +134,7 @@ def slow_update(p, h, tau, ants, mode, rho, lam, tau_min, tau_max, lower_bound, 
                 elite, elite_weight):
     """Eager eq. 20 on every edge: evaporate, deposit eq. 25 (normalised), gain, clamp."""
     lengths = p.length_m
+    nbr = p.neighbour_table()
     tau = tau.astype(np.float64) * (1.0 - rho)
     n_ants = len(ants)
     deposits = [(trail, (min(1.0, lower_bound / cost) / n_ants) if mode == ak.MODE_DEFAULT else 1.0)
@@ -130,10 +143,10 @@ def slow_update(p, h, tau, ants, mode, rho, lam, tau_min, tau_max, lower_bound, 
         deposits.append((elite, elite_weight / n_ants if mode == ak.MODE_DEFAULT else elite_weight))
     for trail, q in deposits:
         for i, j in zip(trail[:-1], trail[1:]):
-            d = int(np.flatnonzero(p.nbr[i] == j)[0])
-            cl = p.clearance_m[i]
+            d = int(np.flatnonzero(nbr[i] == j)[0])
+            cl = float(p.clearance_of([i])[0])
             obs = 1.0 if not cl < math.inf else cl / (cl + p.separation_m)
-            tau[i, d] += q * (d_ref / float(lengths[i, d]) + e_ref / float(p.energy_j[i, d]) + obs) / 3.0
+            tau[i, d] += q * (d_ref / float(lengths[i, d]) + e_ref / slow_energy(p, i, d) + obs) / 3.0
     for trail, _ok, _c in ants:
         for i in trail:
             if i == p.goal:
@@ -162,16 +175,17 @@ def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_m
     dirs = np.zeros((n_ants, max_nodes), np.int32)
     tl = np.zeros(n_ants, np.int64)
     reached = np.zeros(n_ants, np.bool_)
-    costs, lens, ens = np.zeros(n_ants), np.zeros(n_ants), np.zeros(n_ants)
+    costs, lens = np.zeros(n_ants), np.zeros(n_ants)
     rng_state = np.array([state], dtype=np.uint64)
-    ak.construct_ants(p.nbr, p.cost, p.planar_m, p.energy_j, p.deg_count, h, tau, last, it, decay, tau_min,
+    ak.construct_ants(p.cost, p.offsets, p.planar_m, p.deg_count, h, tau, last, it, decay, tau_min,
                       p.start, p.goal, mode, alpha, beta, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m,
                       p.node_z_m, p.moving, p.separation_m, p.speed_m_s, p.start_time_s, rng_state,
-                      np.zeros(n, np.int32), 1, trails, dirs, tl, reached, costs, lens, ens)
+                      np.zeros(n, np.int32), 1, trails, dirs, tl, reached, costs, lens)
     goal_xyz = node_xy(p, p.goal)
     el = np.array(elite if elite is not None else [], np.int32)
-    el_dirs = np.array([int(np.flatnonzero(p.nbr[i] == j)[0]) for i, j in zip(el[:-1], el[1:])], np.int32)
-    ak.update_pheromone(p.nbr, p.cost, p.planar_m, p.energy_j, h, p.clearance_m, tau, last, it, decay, tau_min,
+    nbr = p.neighbour_table()
+    el_dirs = np.array([int(np.flatnonzero(nbr[i] == j)[0]) for i, j in zip(el[:-1], el[1:])], np.int32)
+    ak.update_pheromone(p.cost, p.offsets, p.planar_m, p.energy_model, h, p.clearance_m, tau, last, it, decay, tau_min,
                         tau_max, rho, lam, True, mode, trails, dirs, tl, reached, costs, lower_bound, d_ref, e_ref,
                         p.separation_m, obs_weight, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m,
                         goal_xyz, p.goal, el, el_dirs, len(el), elite_weight, np.zeros(n, np.int32))
@@ -190,7 +204,7 @@ def test_one_iteration__matches_the_slow_reference(hills_terrain, xy_of, ugv, mo
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 8, 7), obstacles=obstacles)
     h = p.cost_to_go()
     rng = np.random.default_rng(5)
-    tau0 = rng.uniform(0.05, 2.0, p.nbr.shape).astype(np.float32)
+    tau0 = rng.uniform(0.05, 2.0, p.cost.shape).astype(np.float32)
     state = 0x9E3779B97F4A7C15
     params = dict(rho=0.5, lam=0.5, tau_min=0.01, tau_max=5.0, d_ref=30.0, e_ref=p.e_ref_j_m * 30.0,
                   obs_weight=1.0, lower_bound=float(h[p.start]))
@@ -259,8 +273,10 @@ def _draw(state):
 
 def slow_tail_repair(p, h, trail):
     """Every prefix of the path completed by the time-aware greedy descent; the cheapest wins."""
+    nbr = p.neighbour_table()
+
     def edge(i, j):
-        return int(np.flatnonzero(p.nbr[i] == j)[0])
+        return int(np.flatnonzero(nbr[i] == j)[0])
 
     def blocked(i, j, t_i, t_j):
         return edge_blocked(p, i, j, t_i, t_j)
@@ -276,8 +292,8 @@ def slow_tail_repair(p, h, trail):
         while path[-1] != p.goal:
             cur = path[-1]
             options = []
-            for d in range(p.nbr.shape[1]):
-                j = int(p.nbr[cur, d])
+            for d in range(nbr.shape[1]):
+                j = int(nbr[cur, d])
                 if j >= 0 and j not in path and not blocked(cur, j, p.start_time_s + length / p.speed_m_s,
                                                                p.start_time_s + (length + float(lengths[cur, d])) / p.speed_m_s):
                     options.append((p.cost[cur, d] + h[j], d, j))
@@ -303,7 +319,7 @@ def test_tail_repair__finds_the_cheapest_greedy_completion_around_a_moving_obsta
     assert r.ok
     trail = np.array([p.node_of(*c) for c in r.cells], dtype=np.int32)
     out = np.zeros(p.n_nodes, dtype=np.int64)
-    got, got_cost = ak.tail_repair(p.nbr, p.cost, p.planar_m, h, trail, len(trail), p.goal, p.moving,
+    got, got_cost = ak.tail_repair(p.cost, p.offsets, p.dirs, p.planar_m, h, trail, len(trail), p.goal, p.moving,
                                    p.separation_m, p.speed_m_s, p.start_time_s, 20, 1, t.x_min_m, t.y_max_m,
                                    t.resolution_m, p.node_z_m, np.zeros(p.n_nodes, np.int32), 0, out)
     ref, ref_cost = slow_tail_repair(p, h, trail.tolist())
@@ -312,7 +328,8 @@ def test_tail_repair__finds_the_cheapest_greedy_completion_around_a_moving_obsta
     assert out[:got].tolist() == ref
     assert got_cost < r.history[-1][0]
     lengths = p.length_m
-    steps = [float(lengths[i, np.flatnonzero(p.nbr[i] == j)[0]]) for i, j in zip(ref[:-1], ref[1:])]
+    nbr = p.neighbour_table()
+    steps = [float(lengths[i, np.flatnonzero(nbr[i] == j)[0]]) for i, j in zip(ref[:-1], ref[1:])]
     times = p.start_time_s + np.concatenate([[0.0], np.cumsum(steps)]) / p.speed_m_s
     xyz = p.xyz_of(np.array(ref))
     assert mov.signed_distance_at(times, xyz[:, 0], xyz[:, 1], xyz[:, 2]).min() >= p.separation_m

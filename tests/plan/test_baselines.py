@@ -57,7 +57,7 @@ def test_score_equals_the_objective_on_a_valid_path_and_counts_blocked_steps(pro
     cells = np.asarray(ref.cells, dtype=np.int64)
     o = mh._Objective(problem)
     t = problem.terrain
-    args = (problem.nbr, problem.cost, problem.planar_m, problem.node_z_m, o.nx, t.x_min_m, t.y_max_m, o.res,
+    args = (problem.cost, problem.planar_m, problem.node_z_m, o.nx, t.x_min_m, t.y_max_m, o.res,
             problem.moving, problem.separation_m, problem.speed_m_s, 0.0, 1000.0)
     c, bad = mh.score_cells(cells, len(cells), *args)
     assert bad == 0 and c == pytest.approx(path_cost(problem, _nodes(problem, ref)), rel=1e-6)
@@ -77,7 +77,7 @@ def test_moving_obstacle_on_the_route_is_an_infeasible_step(problem):
     pb = problem.with_start(problem.start_xy, moving_obstacles=[blocker])
     o = mh._Objective(pb)
     t = pb.terrain
-    _c, bad = mh.score_cells(cells, len(cells), pb.nbr, pb.cost, pb.planar_m, pb.node_z_m, o.nx, t.x_min_m,
+    _c, bad = mh.score_cells(cells, len(cells), pb.cost, pb.planar_m, pb.node_z_m, o.nx, t.x_min_m,
                              t.y_max_m, o.res, pb.moving, pb.separation_m, pb.speed_m_s, 0.0, 1000.0)
     assert bad >= 1
 
@@ -135,12 +135,13 @@ def test_no_feasible_route_is_no_path(ugv):
 
 def test_maco_pheromone_sees_neither_energy_nor_obstacles_but_reports_both(problem):
     view = pheromone_view(problem)
-    assert np.isinf(view.clearance_m).all() and not view.energy_j.any()
-    assert view.nbr is problem.nbr and view.cost is problem.cost
+    assert view.clearance_m.size == 0 and np.isinf(view.clearance_of(np.arange(view.n_nodes))).all()
+    assert view.energy_model.size == 0 and view.cost is problem.cost  # empty: no energy, nothing allocated
     r = plan(problem, planner="maco", seed=1, params=PARAMS)
     nodes = _nodes(problem, r)
-    dirs = [int(np.flatnonzero(problem.nbr[i] == j)[0]) for i, j in zip(nodes[:-1], nodes[1:])]
-    assert r.energy_j == pytest.approx(float(problem.energy_j[nodes[:-1], dirs].astype(float).sum()), rel=1e-6)
+    nbr = problem.neighbour_table()
+    dirs = [int(np.flatnonzero(nbr[i] == j)[0]) for i, j in zip(nodes[:-1], nodes[1:])]
+    assert r.energy_j == pytest.approx(float(problem.energy_table()[nodes[:-1], dirs].astype(float).sum()), rel=1e-6)
     assert r.min_clearance_m < math.inf
 
 

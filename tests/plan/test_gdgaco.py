@@ -114,7 +114,7 @@ def test_warm_start_from_a_cell_on_the_previous_path__reuses_pheromone(hills_ter
     t = hills_terrain(50, seed=6)
     p = build_problem(t, ugv, xy_of(t, 1, 1), xy_of(t, 48, 45))
     first = plan(p, seed=0)
-    assert first.pheromone is not None and first.pheromone.shape == p.nbr.shape
+    assert first.pheromone is not None and first.pheromone.shape == p.cost.shape
     r, c = first.cells[len(first.cells) // 3]
     q = p.with_start(xy_of(t, int(r), int(c)), start_time_s=float(first.times_s[len(first.cells) // 3]))
     warm = plan(q, seed=1, warm_start=first)

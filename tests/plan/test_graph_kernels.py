@@ -41,8 +41,9 @@ def slow_cost_to_go(nbr, cost, goal):
 
 
 def to_csr(problem):
-    rows, dirs = np.nonzero(problem.nbr >= 0)
-    return csr_matrix((problem.cost[rows, dirs], (rows, problem.nbr[rows, dirs])),
+    nbr = problem.neighbour_table()
+    rows, dirs = np.nonzero(nbr >= 0)
+    return csr_matrix((problem.cost[rows, dirs], (rows, nbr[rows, dirs])),
                       shape=(problem.n_nodes, problem.n_nodes))
 
 
@@ -56,8 +57,8 @@ def random_problem(terrain_of, xy_of, ugv, seed, n, amp):
 def test_cost_to_go__matches_slow_dijkstra(hills_terrain, xy_of, ugv):
     t = hills_terrain(15, seed=9, amp_m=60.0)
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 7, 9))
-    h = gk.cost_to_go(p.nbr, p.cost, p.opp, p.goal)
-    np.testing.assert_allclose(h, slow_cost_to_go(p.nbr, p.cost, p.goal), rtol=1e-12)
+    h = gk.cost_to_go(p.cost, p.offsets, p.opp, p.goal)
+    np.testing.assert_allclose(h, slow_cost_to_go(p.neighbour_table(), p.cost, p.goal), rtol=1e-12)
     assert h[p.goal] == 0.0
 
 
@@ -83,7 +84,7 @@ def test_cost_to_go__equals_scipy_dijkstra_on_the_transposed_graph(terrain_of, x
     ref = dijkstra(to_csr(p).T.tocsr(), indices=p.goal)
     h = p.cost_to_go()
     np.testing.assert_allclose(h, ref, rtol=1e-9)
-    greedy = gk.greedy_descent(p.nbr, p.cost, h, p.start, p.goal, p.n_nodes)
+    greedy = gk.greedy_descent(p.cost, p.offsets, h, p.start, p.goal, p.n_nodes)
     if math.isfinite(h[p.start]):
         assert greedy[0] == p.start and greedy[-1] == p.goal
         assert path_cost(p, greedy) == pytest.approx(h[p.start], rel=1e-9, abs=1e-12)
@@ -117,10 +118,10 @@ def test_moving_signed_distance__matches_the_world_obstacle(height):
 def test_trace_path_and_path_edges__round_trip(hills_terrain, xy_of, ugv):
     t = hills_terrain(12, seed=2)
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 11, 5))
-    parent, g, _, _ = gk.astar(p.nbr, p.cost, p.planar_m, p.start, p.goal, heuristic_scale(p), 12, 1,
+    parent, g, _, _ = gk.astar(p.cost, p.offsets, p.planar_m, p.start, p.goal, heuristic_scale(p), 12, 1,
                                t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m, p.moving, 0.0, 1.0, 0.0)
     nodes = gk.trace_path(parent, p.start, p.goal)
-    dirs = gk.path_edges(p.nbr, nodes)
+    dirs = gk.path_edges(p.cost, p.dirs, 12, 1, nodes)
     assert nodes[0] == p.start and nodes[-1] == p.goal and (dirs >= 0).all()
     assert p.cost[nodes[:-1], dirs].sum() == pytest.approx(g[p.goal])
     assert len(gk.trace_path(np.full(p.n_nodes, -1, np.int32), p.start, p.goal)) == 0

@@ -20,26 +20,28 @@ def test_ground_edges__length_is_surface_distance_and_energy_from_the_model(terr
     t = terrain_of(z, res=30.0)
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 2, 2))
     lengths = p.length_m
+    nbr, energy = p.neighbour_table(), p.energy_table()
     i = p.node_of(1, 1)
     for d, (dr, dc, _) in enumerate(GROUND_DIRS.tolist()):
         j = p.node_of(1 + dr, 1 + dc)
-        assert p.nbr[i, d] == j
+        assert nbr[i, d] == j
         planar = 30.0 * math.hypot(dr, dc)
         dz = z[1 + dr, 1 + dc] - z[1, 1]
         assert lengths[i, d] == pytest.approx(math.sqrt(planar ** 2 + dz ** 2), rel=1e-6)
         e = ground_edge_energy_j(math.sqrt(planar ** 2 + dz ** 2), math.atan2(dz, planar), speed_m_s=1.5,
                                  mass_kg=ugv.vehicle.mass_kg, params=ugv.ground_energy)
-        assert p.energy_j[i, d] == pytest.approx(e, rel=1e-5)
+        assert energy[i, d] == pytest.approx(e, rel=1e-5)
 
 
 def test_graph__is_symmetric_and_costs_positive(hills_terrain, xy_of, ugv):
     t = hills_terrain(12, seed=3)
     p = build_problem(t, ugv, xy_of(t, 0, 0), xy_of(t, 11, 11))
+    nbr = p.neighbour_table()
     for i in range(p.n_nodes):
-        for d in range(p.nbr.shape[1]):
-            j = p.nbr[i, d]
+        for d in range(nbr.shape[1]):
+            j = nbr[i, d]
             if j >= 0:
-                assert p.nbr[j, p.opp[d]] == i
+                assert nbr[j, p.opp[d]] == i
                 assert 0 < p.cost[i, d] < math.inf
             else:
                 assert p.cost[i, d] == math.inf
@@ -51,11 +53,11 @@ def test_edges_outside_the_slope_band__are_removed_but_a_cell_beside_them_can_be
     t = terrain_of(z)
     p = build_problem(t, ugv, xy_of(t, 2, 3), xy_of(t, 0, 0))
     trav = p.traversable.reshape(6, 6)
-    assert not trav[3, 3] and (p.nbr[p.node_of(3, 3)] == -1).all()  # no way off the spike
+    assert not trav[3, 3] and (p.neighbour_table()[p.node_of(3, 3)] == -1).all()  # no way off the spike
     d_in = next(k for k, v in enumerate(p.dirs.tolist()) if v == [1, 0, 0])
     d_out = next(k for k, v in enumerate(p.dirs.tolist()) if v == [-1, 0, 0])
-    assert p.nbr[p.node_of(2, 3), d_in] == -1  # 45 deg up to the spike
-    assert p.nbr[p.node_of(2, 3), d_out] == p.node_of(1, 3)  # flat away from it
+    assert p.neighbour_table()[p.node_of(2, 3), d_in] == -1  # 45 deg up to the spike
+    assert p.neighbour_table()[p.node_of(2, 3), d_out] == p.node_of(1, 3)  # flat away from it
     assert trav[2, 3] and trav[2, 2] and trav[4, 4]
     r = plan(p, planner="astar")  # a rover standing beside a 45 deg drop drives away
     assert r.ok
@@ -67,12 +69,12 @@ def test_ground_edge__limited_by_the_cross_slope(terrain_of, xy_of, ugv):
     p = build_problem(t, ugv, xy_of(t, 4, 1), xy_of(t, 4, 6))
     east = next(k for k, v in enumerate(p.dirs.tolist()) if v == [0, 1, 0])
     north = next(k for k, v in enumerate(p.dirs.tolist()) if v == [-1, 0, 0])
-    assert p.nbr[p.node_of(4, 1), north] == -1  # 17 deg grade > 15 deg band
-    assert p.nbr[p.node_of(4, 1), east] == p.node_of(4, 2)  # along the contour: 0 grade, 17 deg roll <= 20
+    assert p.neighbour_table()[p.node_of(4, 1), north] == -1  # 17 deg grade > 15 deg band
+    assert p.neighbour_table()[p.node_of(4, 1), east] == p.node_of(4, 2)  # along the contour: 0 grade, 17 deg roll <= 20
     import dataclasses
     strict = dataclasses.replace(ugv, vehicle=dataclasses.replace(ugv.vehicle, max_cross_slope_deg=10.0))
     q = build_problem(t, strict, xy_of(t, 4, 1), xy_of(t, 4, 6))
-    assert q.nbr[q.node_of(4, 1), east] == -1 and not q.traversable[q.start]
+    assert q.neighbour_table()[q.node_of(4, 1), east] == -1 and not q.traversable[q.start]
 
 
 def test_static_obstacle__blocks_cells_within_radius_plus_vehicle_separation(terrain_of, xy_of, ugv):
@@ -127,7 +129,7 @@ def test_air_problem__has_layers_above_terrain_and_26_neighbours(hills_terrain, 
     t = hills_terrain(8, seed=1)
     p = build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 7, 7))
     air = copter.air
-    assert p.kind == "air" and p.n_layers == air.layers and p.nbr.shape == (8 * 8 * air.layers, 26)
+    assert p.kind == "air" and p.n_layers == air.layers and p.neighbour_table().shape == (8 * 8 * air.layers, 26)
     np.testing.assert_allclose(p.layers_agl_m, np.linspace(air.min_agl_m, air.max_agl_m, air.layers))
     assert len(AIR_DIRS) == 26
     cell = p.cells_of(np.array([p.node_of(3, 4, 2)]))[0]
@@ -143,10 +145,10 @@ def test_air_diagonal_over_a_ridge_corner__is_removed_when_midpoint_too_low(terr
     t = terrain_of(z)
     p = build_problem(t, copter, xy_of(t, 0, 0), xy_of(t, 1, 1))
     d = next(k for k, v in enumerate(p.dirs.tolist()) if v == [1, 1, 0])
-    assert p.nbr[p.node_of(0, 0, 0), d] == -1  # 20 m AGL at the ends, 20 m over the 20 m saddle mean
-    assert p.nbr[p.node_of(0, 0, 2), d] == p.node_of(1, 1, 2)  # 70 m AGL clears it
+    assert p.neighbour_table()[p.node_of(0, 0, 0), d] == -1  # 20 m AGL at the ends, 20 m over the 20 m saddle mean
+    assert p.neighbour_table()[p.node_of(0, 0, 2), d] == p.node_of(1, 1, 2)  # 70 m AGL clears it
     d_flat = next(k for k, v in enumerate(p.dirs.tolist()) if v == [0, 1, 0])
-    assert p.nbr[p.node_of(0, 0, 0), d_flat] == -1  # level at 20 m towards a 40 m cell: the nearest pixel is 40 m
+    assert p.neighbour_table()[p.node_of(0, 0, 0), d_flat] == -1  # level at 20 m towards a 40 m cell: the nearest pixel is 40 m
 
 
 def test_air_edges__keep_min_agl_above_the_source_not_the_resampled_grid(tmp_path, copter):
@@ -168,8 +170,8 @@ def test_air_edges__keep_min_agl_above_the_source_not_the_resampled_grid(tmp_pat
     nodes = np.arange(p.n_nodes)
     xyz = p.xyz_of(nodes)
     for i in nodes[::7]:
-        for d in range(p.nbr.shape[1]):
-            j = p.nbr[i, d]
+        for d in range(p.neighbour_table().shape[1]):
+            j = p.neighbour_table()[i, d]
             if j < 0:
                 continue
             prof = surf.profile(xyz[i, :2], xyz[j, :2], step_m=2.0)
@@ -184,7 +186,7 @@ def test_with_start__shares_the_graph_and_the_cost_to_go(hills_terrain, xy_of, u
     h = p.cost_to_go()
     q = p.with_start(xy_of(t, 5, 6), start_time_s=12.0)
     assert q.start == p.node_of(5, 6) and q.start_time_s == 12.0
-    assert q.nbr is p.nbr and q.cost_to_go() is h
+    assert q.cost is p.cost and q.cost_to_go() is h
 
 
 @pytest.mark.parametrize("vehicle", ["ugv", "copter"])
@@ -199,6 +201,7 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
     surf = surface_of(t)
     res, L = t.resolution_m, p.n_layers
     lengths = p.length_m
+    nbr, energy = p.neighbour_table(), p.energy_table()
     sep = profile.vehicle.radius_m + profile.vehicle.clearance_m
     for r in range(7):
         for c in range(7):
@@ -216,7 +219,7 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
                         ok = prof.clearance_m(p.node_z_m[i], p.node_z_m[j], guard=True) >= profile.air.min_agl_m - 1e-6
                     elif ok:
                         ok = ground_leg(surf, xy_of(t, r, c), xy_of(t, r2, c2)).within(profile)
-                    assert p.nbr[i, d] == (j if ok else -1), (r, c, layer, d)
+                    assert nbr[i, d] == (j if ok else -1), (r, c, layer, d)
                     if ok:
                         dz = p.node_z_m[j] - p.node_z_m[i]
                         d_ij = math.sqrt((res * math.hypot(dr, dc)) ** 2 + dz ** 2)
@@ -228,9 +231,9 @@ def test_build_kernels__match_a_slow_loop_over_cells_and_directions(hills_terrai
                                                          descent_rate_m_s=a.descent_rate_m_s,
                                                          mass_kg=profile.vehicle.mass_kg,
                                                          params=profile.multirotor_energy)
-                            assert p.energy_j[i, d] == pytest.approx(e, rel=1e-5)
+                            assert energy[i, d] == pytest.approx(e, rel=1e-5)
                         phi = min(1.0, sep / p.clearance_m[j])
-                        e_term = max(float(p.energy_j[i, d]), 0.0) / p.e_ref_j_m
+                        e_term = max(float(energy[i, d]), 0.0) / p.e_ref_j_m
                         want = 0.5 * (0.5 * d_ij + 0.5 * e_term) + 0.5 * d_ij * phi
                         assert p.cost[i, d] == pytest.approx(want, rel=1e-5)
 
@@ -422,4 +425,4 @@ def test_ground_kernel__gentle_shortcut_agrees_with_sampling_every_edge(hills_te
                 if not (0 <= r + dr < 14 and 0 <= c + dc < 14):
                     continue
                 want = ground_leg(surf, xy_of(t, r, c), xy_of(t, r + dr, c + dc)).within(ugv)
-                assert (p.nbr[p.node_of(r, c), d] >= 0) == want, (r, c, d)
+                assert (p.neighbour_table()[p.node_of(r, c), d] >= 0) == want, (r, c, d)
