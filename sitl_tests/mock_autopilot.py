@@ -12,7 +12,8 @@ or start it from a test (free port, clean shutdown)::
     with MockAutopilot.from_scenario(None, listen="tcp:127.0.0.1:0") as ap:
         conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{ap.port}")
 
-Listen forms: ``tcp:HOST:PORT`` (a TCP server; every client gets every message, like a router),
+Listen forms: ``tcp:HOST:PORT`` (a TCP server; every client gets every message the autopilot
+sends, like a router, and the untargeted messages other clients send, as ArduPilot forwards them),
 ``tcpout:HOST:PORT`` (connect to a ground station listening with ``tcpin:``),
 ``udpin:HOST:PORT`` (bind; answers go to every peer heard from), ``udpout:HOST:PORT`` (send to a
 ground station listening there, e.g. MAVSDK's ``udpin://``). Port 0 picks a free port (``.port``).
@@ -352,11 +353,30 @@ class MockAutopilot:
             if not self.wire.keep_incoming():
                 continue
             self.received[kind] = self.received.get(kind, 0) + 1
+            if getattr(msg, "target_system", None) is None and kind != "HEARTBEAT":
+                self._forward(peer, bytes(msg.get_msgbuf()))
             if not self.core.is_for_me(msg):
                 continue
             with self._lock:
                 out = self.core.handle(msg, msg.get_srcSystem(), msg.get_srcComponent(), now)
             self._send(out, now)
+
+    def _forward(self, origin: _Peer, frame: bytes) -> None:
+        """An untargeted message from one link (a companion's STATUSTEXT, injected ADSB_VEHICLE)
+        to every other link, unchanged, as ArduPilot's MAVLink routing does (real SITL: the
+        daemon's ``CC:`` texts reach a ground station on another port, tests/data/
+        ardupilot-copter-gcs-view.tlog). HEARTBEATs are not forwarded here (real ArduPilot does),
+        so a station's first heartbeat is always the autopilot's."""
+        for conn, peer in list(self._tcp_clients.items()):
+            if peer is not origin:
+                self._outbox[conn] = self._outbox.get(conn, b"") + frame
+        if self._udp is not None:
+            for addr, peer in list(self._udp_peers.items()):
+                if peer is not origin:
+                    try:
+                        self._udp.sendto(frame, addr)
+                    except OSError:
+                        pass
 
     def _send(self, out: list, now: float) -> None:
         for compid, msg in out:

@@ -8,8 +8,10 @@ clock in tests); the vehicle and the traffic move in simulated time, ``speedup``
 What ArduCopter does and this copies (``../shared/captures/arducopter-sitl-flight.tlog``):
 
 * nothing but HEARTBEAT (1 Hz) until streams are asked for with MAV_CMD_SET_MESSAGE_INTERVAL
-  (or REQUEST_DATA_STREAM); MAV_CMD_REQUEST_MESSAGE sends one message once. PX4 instead streams
-  a default set from the start.
+  (or REQUEST_DATA_STREAM); MAV_CMD_REQUEST_MESSAGE sends one message once (ACCEPTED, then the
+  message within ms, HEARTBEAT too; HOME_POSITION accepted but not sent before the EKF origin; an id
+  it cannot send: FAILED). PARAM_REQUEST_READ: MIS_TOTAL only (an unknown name gets no answer, as
+  real). PX4 instead streams a default set from the start.
 * GLOBAL_POSITION_INT has lat = lon = 0 until the EKF has an origin (``ekf_delay_s``); then
   GPS_GLOBAL_ORIGIN and HOME_POSITION are sent and arming is allowed ("Need Position Estimate"
   before).
@@ -32,7 +34,7 @@ from gdgaco_mav.config import VehicleProfile
 from gdgaco_mav.geo.frame import LocalFrame
 from gdgaco_mav.link.mavlink import mavlink
 from gdgaco_mav.mission.items import deg_to_e7
-from sitl_tests.mock_mission import MissionServer, Nack, Px4MissionServer
+from sitl_tests.mock_mission import AP_PARAM_COUNT, MissionServer, Nack, Px4MissionServer, mis_total_message
 from sitl_tests.mock_vehicle import (MISSION_STATE_COMPLETE, MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED,
                                      PX4_MODES, Reached, Text, Vehicle)
 
@@ -187,6 +189,17 @@ class AutopilotCore:
                 z = float(msg.alt) + (v.home_alt_m if msg.coordinate_frame in (6, 3) else 0.0)
                 v._guided_target = (float(x), float(y), z)
             return []
+        if kind == "PARAM_REQUEST_READ" and self.autopilot == "ardupilot":
+            # the fake's parameters: MIS_TOTAL (live) and ADSB_ICAO_ID (0, SITL's default; the daemon
+            # asks for it at connect); real ArduPilot answers any of its ~1350 by name within a few ms
+            # and says nothing at all about an unknown name
+            name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
+            if name == "MIS_TOTAL" or (not name and msg.param_index == 0):
+                return [(self.component_id, mis_total_message(self.mission.count))]
+            if name == "ADSB_ICAO_ID":
+                return [(self.component_id, mavlink.MAVLink_param_value_message(
+                    b"ADSB_ICAO_ID", 0.0, mavlink.MAV_PARAM_TYPE_INT32, AP_PARAM_COUNT, 65535))]
+            return []
         if kind == "REQUEST_DATA_STREAM":
             interval = 1.0 / msg.req_message_rate if msg.start_stop and msg.req_message_rate > 0 else -1.0
             ids = STREAMABLE if msg.req_stream_id == 0 else DATA_STREAM_GROUPS.get(msg.req_stream_id, ())
@@ -226,10 +239,12 @@ class AutopilotCore:
             self._last_sent.pop(mid, None)
             return [self._ack(command, MAV_RESULT_ACCEPTED, sysid, compid)]
         if command == 512:  # REQUEST_MESSAGE
+            # real ArduCopter 4.7 SITL: ACCEPTED and the message at once (HEARTBEAT included; HOME_POSITION
+            # accepted but not sent before the EKF has an origin); an id it cannot send: FAILED
             mid = int(p[0])
-            msgs = self._stream_message(mid, now_s, requested=True)
-            out = [self._ack(command, MAV_RESULT_ACCEPTED if msgs is not None else MAV_RESULT_UNSUPPORTED,
-                             sysid, compid)]
+            msgs = [self._heartbeat()] if mid == 0 else self._stream_message(mid, now_s, requested=True)
+            unknown = MAV_RESULT_FAILED if self.autopilot == "ardupilot" else MAV_RESULT_UNSUPPORTED
+            out = [self._ack(command, MAV_RESULT_ACCEPTED if msgs is not None else unknown, sysid, compid)]
             return out + (msgs or [])
         if command == 520:  # REQUEST_AUTOPILOT_CAPABILITIES
             return [self._ack(command, MAV_RESULT_ACCEPTED, sysid, compid), self._autopilot_version()]

@@ -23,7 +23,12 @@ ArduPilot behaviour copied (``libraries/GCS_MAVLink/MissionItemProtocol.cpp`` an
   (OPERATION_CANCELLED); MISSION_COUNT from another system during an upload → DENIED (the first
   upload carries on); download requests during an upload → DENIED; an item outside an upload →
   ERROR; MISSION_CLEAR_ALL while the vehicle flies a mission → ERROR;
-* MISSION_WRITE_PARTIAL_LIST replaces items start..end in place (end <= count, start <= end).
+* MISSION_WRITE_PARTIAL_LIST replaces items start..end in place (end <= count, start <= end);
+* what other ground stations see of an upload (real SITL, ``tests/data/ardupilot-copter-gcs-view*.tlog``):
+  every change of the stored count (a truncating MISSION_COUNT, each append, a clear) is the
+  parameter MIS_TOTAL changing, broadcast as PARAM_VALUE (the last append's after the final ACK);
+  the uploader alone gets MISSION_ACK and STATUSTEXT "Flight plan received". A same-count change
+  broadcasts nothing here (the vehicle may say "Auto mission changed ..." in AUTO, mock_vehicle).
 
 PX4 differences: requests with MISSION_REQUEST_INT, no home item (seq 0 is the first route item),
 global frames read back as the INT variants (0→5, 3→6, 10→11) when read with MISSION_REQUEST_INT,
@@ -311,12 +316,14 @@ class MissionServer:
             return [self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE), _statustext(6, "Only 0 items are supported")]
         if msg.count > self.timing.max_items:
             return [self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE)]
+        before = self.count
         del self.items[msg.count:]  # truncate: not rolled back if the upload fails later
+        total = self._total_changed(before)
         if msg.count == 0:
-            return self._complete(sysid, compid, 0, -1, partial=False)
+            return total + self._complete(sysid, compid, 0, -1, partial=False)
         self._upload = _Upload(sysid=sysid, compid=compid, first=0, last=msg.count - 1, next_seq=0,
                                last_rx_s=now_s, last_request_s=now_s, partial=False)
-        return [self._request(self._upload)]
+        return total + [self._request(self._upload)]
 
     def _on_partial(self, msg, sysid, compid, now_s):
         if self._upload is not None and (sysid, compid) != (self._upload.sysid, self._upload.compid):
@@ -355,16 +362,18 @@ class MissionServer:
             item = MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)
         elif self.autopilot == "ardupilot":
             item = ap_store(item)  # what AP_Mission keeps (and the vehicle flies)
+        before = self.count
         if item.seq < self.count:
             self.items[item.seq] = item
         else:
             self.items.append(item)
+        total = self._total_changed(before)
         up.last_rx_s = now_s
         up.next_seq += 1
-        if up.next_seq > up.last:
-            return self._complete(sysid, compid, up.first, up.last, partial=up.partial)
+        if up.next_seq > up.last:  # ArduPilot's parameter notice of the last append follows the ACK
+            return self._complete(sysid, compid, up.first, up.last, partial=up.partial) + total
         up.last_request_s = now_s
-        return [self._request(up)]
+        return total + [self._request(up)]
 
     def _nack_for(self, seq: int) -> int | None:
         for nack in self.nacks:
@@ -377,7 +386,18 @@ class MissionServer:
         self._upload = None
         self.results.append(mavlink.MAV_MISSION_ACCEPTED)
         self.changed(MissionChange(first=first, last=last, count=self.count, partial=partial))
-        return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+        out = [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+        if self.autopilot == "ardupilot":  # MissionItemProtocol_Waypoints::complete (the uploader's link)
+            out.append(_statustext(mavlink.MAV_SEVERITY_INFO, "Flight plan received"))
+        return out
+
+    def _total_changed(self, before: int) -> list[object]:
+        """ArduPilot keeps the stored count in the parameter MIS_TOTAL (home included); every
+        change of it is broadcast as PARAM_VALUE to all links — the one mission-change notice
+        another ground station gets (real SITL: tests/data/ardupilot-copter-gcs-view*.tlog)."""
+        if self.autopilot != "ardupilot" or self.count == before:
+            return []
+        return [mis_total_message(self.count)]
 
     # --- download, clear -------------------------------------------------------------------
     def _on_request_list(self, msg, sysid, compid, now_s):
@@ -416,13 +436,14 @@ class MissionServer:
     def _on_clear_all(self, msg, sysid, compid, now_s):
         if self._upload is not None or not self.can_clear():
             return [self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)]
+        before = self.count
         if self.has_home_item:
             lat, lon, alt = self.home()
             self.items = [MissionItem(seq=0, frame=0, command=16, x=lat, y=lon, z=alt)]
         else:
             self.items = []
         self.changed(MissionChange(first=0, last=-1, count=self.count, partial=False))
-        return [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
+        return self._total_changed(before) + [self._ack(sysid, compid, mavlink.MAV_MISSION_ACCEPTED)]
 
     # --- messages out ----------------------------------------------------------------------
     def _request(self, up: _Upload) -> object:
@@ -631,6 +652,16 @@ def validate_px4_item(item: MissionItem) -> int:
     if item.frame == 2 and item.command in NAV_COMMANDS:
         return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
     return mavlink.MAV_MISSION_ACCEPTED
+
+
+#: ArduCopter 4.7 SITL's parameter count, as PARAM_VALUE reports it (tests/data captures)
+AP_PARAM_COUNT = 1354
+
+
+def mis_total_message(count: int) -> object:
+    """PARAM_VALUE MIS_TOTAL as ArduPilot sends it (INT16, index 65535 = "by name")."""
+    return mavlink.MAVLink_param_value_message(b"MIS_TOTAL", float(count), mavlink.MAV_PARAM_TYPE_INT16,
+                                               AP_PARAM_COUNT, 65535)
 
 
 def _statustext(severity: int, text: str) -> object:

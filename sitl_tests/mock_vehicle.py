@@ -271,11 +271,21 @@ class Vehicle:
             self._active = self.mission.item(self.current_seq)
         elif self.current_seq < self.mission.count:
             self._active = self.mission.item(self.current_seq)  # take the new item at once
-            if (self.autopilot == "ardupilot" and self.mode == "AUTO" and not self.landed
-                    and change.first <= self.current_seq + 3 and change.last >= self.current_seq):
-                # ArduCopter/Rover's mission change detector (the current item and the next 3): real
-                # SITL says this once per item written there (tests/data/ardupilot-copter-inflight.tlog)
-                self._text(2, "Auto mission changed, restarted command")
+            if self.autopilot == "ardupilot" and self.mode == "AUTO" and not self.landed:
+                # ArduCopter's mission change check in AUTO: real 4.7 SITL restarts the current
+                # command once per item written, wherever it lies (behind, at or 4+ items ahead of
+                # the current one; home excluded): tests/data/ardupilot-copter-inflight*.tlog and
+                # ardupilot-copter-gcs-view*.tlog. The texts go to every link.
+                active = self._active
+                for _ in range(max(change.first, 1 if self.mission.has_home_item else 0), change.last + 1):
+                    if active is not None and active.command == 16:
+                        self._text(6, f"Mission: {self.current_seq} WP")
+                    self._text(2, "Auto mission changed, restarted command")
+        elif (self.autopilot == "ardupilot" and self.mode == "AUTO" and not self.landed
+              and self._active is not None and change.last >= change.first):
+            # the item being flown was cut off (a shorter whole upload): ArduCopter keeps flying to
+            # it and says so once (real SITL, tests/data/ardupilot-copter-gcs-view-product.tlog)
+            self._text(2, "Auto mission changed but failed to restart command")
         elif not (self.mode == "AUTO" and self._active is not None):
             self.current_seq = 1 if self.mission.has_home_item else 0
         if self.mode != "AUTO" and self.mission_state == MISSION_STATE_COMPLETE:

@@ -10,13 +10,25 @@ a radio link of a few kB/s must not be flooded); what arrives faster waits in a 
 
 Everything else stays in the event record. The texts themselves are sent by the caller's
 ``send(message)`` (the link), built by :func:`gdgaco_mav.link.telemetry.statustext_message`.
+
+:class:`MissionChangeWatcher` is the other side: what a ground station on another link can see
+of a mission that someone else (this daemon) replaced, from the autopilot's own stream. On real
+ArduCopter 4.7 SITL (``tests/data/ardupilot-copter-gcs-view*.tlog``, docs/service.md) that is:
+PARAM_VALUE ``MIS_TOTAL`` and MISSION_CURRENT ``total`` when the item count changes,
+"Auto mission changed, restarted command" (or "... but failed to restart command") while it
+flies the mission in AUTO, and the daemon's own ``CC: Mission ...`` text, which ArduPilot
+forwards to every link. MISSION_CURRENT ``mission_id`` (MAVLink's plan id, not in pymavlink
+2.4.50's dialect: read from the raw payload) is watched too; ArduPilot sends none (payload of
+at most 6 bytes), PX4 does.
 """
 
 from __future__ import annotations
 
 import logging
+import struct
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from gdgaco_mav.link.mavlink import mavlink
@@ -104,3 +116,91 @@ class GcsNotifier:
             return
         self._last_s = self.clock()
         self.sent.append(msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "ignore"))
+
+
+#: STATUSTEXT beginnings that say the mission changed: ArduCopter/Rover in AUTO (ModeAuto's
+#: mission change check), and this daemon's own upload texts (``text_for``)
+AUTOPILOT_CHANGE_TEXTS = ("Auto mission changed",)
+COMPANION_CHANGE_TEXTS = (PREFIX + "Mission replaced", PREFIX + "Mission up")
+
+
+def mission_current_ids(msg: Any) -> tuple[int, int, int]:
+    """MISSION_CURRENT's (mission_id, fence_id, rally_points_id) from the received payload.
+
+    MAVLink 2 extension fields (mavlink/mavlink#2012) after seq, total, mission_state and
+    mission_mode; pymavlink 2.4.50's ardupilotmega dialect does not decode them, so they are read
+    from the frame (trailing zero bytes are truncated on the wire: a short payload means 0, i.e.
+    "not supported")."""
+    buf = bytes(msg.get_msgbuf()) if hasattr(msg, "get_msgbuf") else b""
+    if len(buf) < 10 or buf[0] != 0xFD:  # MAVLink 1 frame or none: no extensions
+        return 0, 0, 0
+    payload = buf[10:10 + buf[1]].ljust(18, b"\x00")
+    return struct.unpack_from("<III", payload, 6)
+
+
+@dataclass(frozen=True, slots=True)
+class MissionChangeSignal:
+    """One sign that the vehicle's mission changed: ``kind`` is ``total`` (MISSION_CURRENT),
+    ``mis_total`` (PARAM_VALUE), ``mission_id``, ``autopilot_text`` or ``companion_text``."""
+
+    t_s: float
+    kind: str
+    detail: str
+
+
+class MissionChangeWatcher:
+    """Feed it what a ground-station link receives (``update(now_s, msg)``); it collects the
+    signals that the vehicle's mission changed since the station last read it.
+
+    Values seen first are the baseline (no signal); ``mark_read()`` after a download makes the
+    current values the baseline again. Only messages from ``system_id`` count (None: any)."""
+
+    def __init__(self, *, system_id: int | None = 1) -> None:
+        self.system_id = system_id
+        self.signals: list[MissionChangeSignal] = []
+        self._total: int | None = None
+        self._mis_total: int | None = None
+        self._mission_id: int | None = None
+        self._read_index = 0
+
+    def update(self, now_s: float, msg: Any) -> MissionChangeSignal | None:
+        if msg is None or (self.system_id is not None and msg.get_srcSystem() != self.system_id):
+            return None
+        kind = msg.get_type()
+        found: MissionChangeSignal | None = None
+        if kind == "MISSION_CURRENT":
+            if self._total is not None and msg.total != self._total:
+                found = MissionChangeSignal(now_s, "total", f"{self._total} -> {msg.total}")
+            self._total = msg.total
+            mid = mission_current_ids(msg)[0]
+            if mid and self._mission_id is not None and mid != self._mission_id:
+                found = MissionChangeSignal(now_s, "mission_id", f"{self._mission_id:#x} -> {mid:#x}")
+            self._mission_id = mid or self._mission_id
+        elif kind == "PARAM_VALUE":
+            name = msg.param_id.decode() if isinstance(msg.param_id, bytes) else msg.param_id
+            if name.rstrip("\x00") == "MIS_TOTAL":
+                value = int(round(msg.param_value))
+                if self._mis_total is not None and value != self._mis_total:
+                    found = MissionChangeSignal(now_s, "mis_total", f"{self._mis_total} -> {value}")
+                self._mis_total = value
+        elif kind == "STATUSTEXT":
+            text = msg.text.decode("utf-8", "ignore") if isinstance(msg.text, bytes) else msg.text
+            if text.startswith(AUTOPILOT_CHANGE_TEXTS):
+                found = MissionChangeSignal(now_s, "autopilot_text", text)
+            elif text.startswith(COMPANION_CHANGE_TEXTS):
+                found = MissionChangeSignal(now_s, "companion_text", text)
+        if found is not None:
+            self.signals.append(found)
+        return found
+
+    @property
+    def changed(self) -> bool:
+        """Whether a signal came since the last ``mark_read()``."""
+        return len(self.signals) > self._read_index
+
+    def pending(self) -> list[MissionChangeSignal]:
+        return self.signals[self._read_index:]
+
+    def mark_read(self) -> None:
+        """The station has just read the mission: what came so far is accounted for."""
+        self._read_index = len(self.signals)

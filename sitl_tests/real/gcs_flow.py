@@ -1,0 +1,158 @@
+"""A second ground station while the product replaces the mission in flight (real SITL and fake).
+
+:func:`gcs_sees_replacement` connects the product (``MissionClient`` + ``VehicleControl`` on one
+link) and a plain pymavlink "GCS" (system 255, another link, asking for MISSION_CURRENT the way
+Mission Planner does: REQUEST_DATA_STREAM EXTENDED_STATUS at 2 Hz). The product uploads a straight
+mission (home, take-off, six waypoints 150 m apart), starts it and, while it flies in AUTO:
+
+1. changes the last waypoint (same item count: a partial write) and says so with the daemon's
+   own STATUSTEXT (``text_for`` of an upload event, sent on the product's link);
+2. appends a waypoint (the count grows: a partial write at the end).
+
+The GCS feeds everything it receives to a :class:`MissionChangeWatcher`, then downloads the
+mission. The result says which change signals the GCS got after each step and whether its
+download is the product's final mission (ArduPilot's read-back rules applied).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field, replace
+
+from gdgaco_mav.companion.gcs import PREFIX, MissionChangeWatcher, text_for
+from gdgaco_mav.link.client import MissionClient
+from gdgaco_mav.link.connection import MavlinkLink
+from gdgaco_mav.link.mavlink import mavutil
+from gdgaco_mav.link.telemetry import statustext_message
+from gdgaco_mav.link.vehicle import VehicleControl
+from gdgaco_mav.link.verify import readback_differences
+from gdgaco_mav.mission.items import MissionItem, deg_to_e7
+
+GCS_SYSID, GCS_COMPID = 255, 190
+
+
+@dataclass
+class GcsView:
+    kinds_after_same_count: set[str] = field(default_factory=set)
+    kinds_after_grow: set[str] = field(default_factory=set)
+    texts: list[str] = field(default_factory=list)
+    download_differences: list[str] | None = None
+    downloaded: int = 0
+    final: int = 0
+    error: str | None = None
+
+
+def straight_mission(lat_deg: float, lon_deg: float, *, n_wp: int = 6, step_m: float = 150.0,
+                     alt_m: float = 80.0) -> list[MissionItem]:
+    items = [MissionItem(seq=0, frame=0, command=16, x=deg_to_e7(lat_deg), y=deg_to_e7(lon_deg), z=0.0),
+             MissionItem(seq=1, frame=3, command=22, x=0, y=0, z=alt_m)]
+    for i in range(n_wp):
+        north = step_m * (i + 1)
+        items.append(MissionItem(seq=len(items), frame=3, command=16, x=deg_to_e7(lat_deg + north / 111_320.0),
+                                 y=deg_to_e7(lon_deg), z=alt_m))
+    return items
+
+
+def gcs_sees_replacement(product_url: str, gcs_url: str, *, settle_s: float = 2.0, alt_m: float = 80.0,
+                         timeout_s: float = 90.0) -> GcsView:
+    view = GcsView()
+    watcher = MissionChangeWatcher()
+    gcs = mavutil.mavlink_connection(gcs_url, source_system=GCS_SYSID, source_component=GCS_COMPID)
+    lock = threading.Lock()
+    phase = {"name": "before", "done": False}
+    final: list[MissionItem] = []
+
+    def product() -> None:
+        try:
+            with MavlinkLink.open(product_url) as link:
+                link.wait_heartbeat(30)
+                link.request_streams()
+                client, vc = MissionClient(link), VehicleControl(link)
+                vc.wait_position_and_home(60)
+                home = link.telemetry.state
+                items = straight_mission(home.home_lat_deg, home.home_lon_deg, alt_m=alt_m)
+                client.upload(items, verify=True)
+                vc.start_mission(client, items, is_air=True)
+                end = time.monotonic() + timeout_s
+                seq = lambda: link.telemetry.state.mission_seq  # noqa: E731  (the state is replaced, not updated)
+                while time.monotonic() < end and (seq() or 0) < 2:
+                    vc.wait(0.2)
+                vc.wait(0.5)
+                moved = [replace(it, y=it.y + deg_to_e7(0.001)) if it.seq == len(items) - 1 else it for it in items]
+                with lock:
+                    phase["name"] = "same_count"
+                client.replace(moved, current_seq=seq())
+                text, severity = text_for({"event": "upload", "result": "ok", "reason": "replan",
+                                           "items": len(moved)})
+                link.send(statustext_message(PREFIX + text, severity))
+                vc.wait(settle_s)
+                last = moved[-1]
+                grown = moved + [replace(last, seq=len(moved), x=last.x + deg_to_e7(150.0 / 111_320.0))]
+                with lock:
+                    phase["name"] = "grow"
+                client.replace(grown, current_seq=seq())
+                vc.wait(settle_s)
+                final.extend(grown)
+                vc.set_mode("RTL", is_air=True)
+        except Exception as exc:  # the GCS side reports it
+            view.error = repr(exc)
+        finally:
+            with lock:
+                phase["done"] = True
+
+    try:
+        gcs.wait_heartbeat(timeout=30)
+        gcs.mav.request_data_stream_send(1, 1, mavutil.mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, 2, 1)
+        th = threading.Thread(target=product, name="product", daemon=True)
+        th.start()
+        last_hb = 0.0
+        while True:
+            with lock:
+                done = phase["done"]
+            if done:
+                break
+            if time.monotonic() - last_hb > 1.0:
+                gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                last_hb = time.monotonic()
+            m = gcs.recv_match(blocking=True, timeout=0.1)
+            if m is None or m.get_type() == "BAD_DATA":
+                continue
+            with lock:  # the phase when the message arrived (the product may have moved on meanwhile)
+                name = phase["name"]
+            sig = watcher.update(time.monotonic(), m)
+            if m.get_type() == "STATUSTEXT":
+                view.texts.append(m.text)
+            if sig is not None and name == "same_count":
+                view.kinds_after_same_count.add(sig.kind)
+            elif sig is not None and name == "grow":
+                view.kinds_after_grow.add(sig.kind)
+        th.join(timeout=5)
+        if view.error is None:
+            got = _download(gcs)
+            view.downloaded, view.final = len(got), len(final)
+            view.download_differences = readback_differences(final, got, autopilot="ardupilot")
+    finally:
+        gcs.close()
+    return view
+
+
+def _download(gcs, timeout_s: float = 3.0) -> list[MissionItem]:
+    gcs.mav.mission_request_list_send(1, 1, 0)
+    count = gcs.recv_match(type="MISSION_COUNT", blocking=True, timeout=timeout_s)
+    assert count is not None, "no MISSION_COUNT"
+    items = []
+    for seq in range(count.count):
+        gcs.mav.mission_request_int_send(1, 1, seq, 0)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            m = gcs.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=0.2)
+            if m is not None and m.seq == seq and m.target_system == GCS_SYSID:
+                break
+        else:
+            raise AssertionError(f"no MISSION_ITEM_INT {seq}")
+        items.append(MissionItem(seq=m.seq, frame=m.frame, command=m.command, current=m.current,
+                                 autocontinue=m.autocontinue, param1=m.param1, param2=m.param2, param3=m.param3,
+                                 param4=m.param4, x=int(m.x), y=int(m.y), z=m.z, mission_type=m.mission_type))
+    gcs.mav.mission_ack_send(1, 1, 0, 0)
+    return items

@@ -1,0 +1,24 @@
+"""Real ArduCopter SITL: a second ground station (SERIAL2) while the product (SERIAL1) replaces
+the mission in flight. What ArduPilot gives that station — and nothing else does — is checked,
+and the station's download after the change is the product's new mission."""
+
+from __future__ import annotations
+
+from sitl_tests.real.conftest import real_sitl_marks
+from sitl_tests.real.gcs_flow import gcs_sees_replacement
+
+pytestmark = real_sitl_marks()
+
+
+def test_copter__a_second_station_sees_the_in_flight_replacement_and_downloads_the_new_mission(fresh_sitl):
+    sitl = fresh_sitl("copter", 2)
+    view = gcs_sees_replacement(sitl.product_url, f"tcp:127.0.0.1:{sitl.port(2)}")
+    print(f"\nGCS view: same count {sorted(view.kinds_after_same_count)}, grown {sorted(view.kinds_after_grow)}, "
+          f"downloaded {view.downloaded} of {view.final}")
+    assert view.error is None
+    # same item count: ArduPilot's only notice is its "Auto mission changed" text (AUTO), and the
+    # daemon's own text arrives because ArduPilot forwards it from the companion's port
+    assert view.kinds_after_same_count == {"autopilot_text", "companion_text"}
+    # a grown mission: PARAM_VALUE MIS_TOTAL and MISSION_CURRENT.total change too (no mission_id)
+    assert view.kinds_after_grow == {"autopilot_text", "mis_total", "total"}
+    assert view.download_differences == [] and view.downloaded == view.final == 9
