@@ -6,7 +6,10 @@ caller seeds from a ``numpy.random.Generator``. Equation numbers refer to the pa
 Pheromone is evaporated lazily: ``tau[i, :]`` is exact at the end of iteration ``last[i]``; its
 value at the end of iteration ``t`` is ``max(tau_min, tau[i, :] * (1 - rho) ** (t - last[i]))``
 (identical to evaporating and clamping every edge every iteration, since only the lower bound
-can bind while a node is untouched). Only the nodes the ants visit are touched.
+can bind while a node is untouched). Only the nodes the ants visit are touched. A row of zeros
+is a node never written: it holds ``tau_init`` (every pheromone value is >= tau_min > 0 once
+written), so the colony allocates ``tau`` with ``np.zeros`` and only the pages of the nodes the
+ants reach ever become resident (on a full SRTM3 tile: a few MB instead of 28).
 
 The graph is ``cost`` and the offsets ``off`` (no neighbour table, see ``_graph_kernels``); edge
 energies come from the energy model (``ev``, :func:`~gdgaco_mav.plan._graph_kernels.edge_energy`;
@@ -89,7 +92,7 @@ def progress_values(i, cost, off, h, mode, nx, n_layers, x_min, y_max, res, node
 
 
 @njit(cache=True)
-def construct_ants(cost, off, planar, deg_count, h, tau, last, it, decay, tau_min,
+def construct_ants(cost, off, planar, deg_count, h, tau, tau_init, last, it, decay, tau_min,
                    start, goal, mode, alpha, beta, nx, n_layers, x_min, y_max, res, node_z,
                    mov, sep_m, speed_m_s, t0_s, rng_state, stamp, stamp0,
                    trails, trail_dirs, trail_len, reached, ant_cost, ant_len):
@@ -147,7 +150,10 @@ def construct_ants(cost, off, planar, deg_count, h, tau, last, it, decay, tau_mi
                     eta = 1.0 / (2.0 * c + h[j] - h[cur] + 1e-12)
                 else:
                     eta = 1.0 / edge_length(planar, node_z, cur, j, d)
-                ta = tau[cur, d] * fdecay  # as of the end of iteration it - 1 (lazy evaporation)
+                ta = tau[cur, d]
+                if ta == 0.0:
+                    ta = tau_init  # never written
+                ta = ta * fdecay  # as of the end of iteration it - 1 (lazy evaporation)
                 if ta < tau_min:
                     ta = tau_min
                 if fast:
@@ -185,12 +191,15 @@ def construct_ants(cost, off, planar, deg_count, h, tau, last, it, decay, tau_mi
 
 
 @njit(cache=True, inline="always")
-def _touch(tau, last, i, it, decay, tau_min, rho):
+def _touch(tau, tau_init, last, i, it, decay, tau_min, rho):
     """Bring node i's pheromone to the end of iteration ``it - 1`` and evaporate once (eq. 20)."""
     if last[i] < it:
         f = decay[it - 1 - last[i]]
         for d in range(tau.shape[1]):
-            v = tau[i, d] * f
+            v = tau[i, d]
+            if v == 0.0:
+                v = tau_init  # never written
+            v = v * f
             if v < tau_min:
                 v = tau_min
             tau[i, d] = v * (1.0 - rho)
@@ -198,7 +207,7 @@ def _touch(tau, last, i, it, decay, tau_min, rho):
 
 
 @njit(cache=True)
-def update_pheromone(cost, off, planar, ev, h, clearance, tau, last, it, decay, tau_min, tau_max,
+def update_pheromone(cost, off, planar, ev, h, clearance, tau, tau_init, last, it, decay, tau_min, tau_max,
                      rho, lam, gain_on, mode, trails, trail_dirs, trail_len, reached, ant_cost,
                      quality_ref, d_ref, e_ref, sep_m, obs_weight, nx, n_layers, x_min, y_max, res,
                      node_z, goal_xyz, goal, elite_trail, elite_dirs, elite_len, elite_weight, visits):
@@ -221,9 +230,9 @@ def update_pheromone(cost, off, planar, ev, h, clearance, tau, last, it, decay, 
     # evaporation of touched nodes
     for k in range(n_ants):
         for s in range(trail_len[k]):
-            _touch(tau, last, trails[k, s], it, decay, tau_min, rho)
+            _touch(tau, tau_init, last, trails[k, s], it, decay, tau_min, rho)
     for s in range(elite_len):
-        _touch(tau, last, elite_trail[s], it, decay, tau_min, rho)
+        _touch(tau, tau_init, last, elite_trail[s], it, decay, tau_min, rho)
     # deposit eq. 25
     for k in range(n_ants + 1):
         if k < n_ants:
@@ -322,6 +331,32 @@ def materialise(tau, last, it, decay, tau_min, out, tau_max=INF):
                 v = tau[i, d] * f
                 out[i, d] = v if v > tau_min else tau_min
         last[i] = it
+
+
+@njit(cache=True, inline="always")
+def _settled(v, f, tau_min, tau_max):
+    """One value of :func:`materialise`."""
+    if f * tau_max <= tau_min:
+        return tau_min
+    if f != 1.0:
+        v = v * f
+    return v if v > tau_min else tau_min
+
+
+@njit(cache=True)
+def settle(tau, tau_init, last, it, decay, tau_min, tau_max=INF):
+    """:func:`materialise` in place for the rows that were written (not the rows of zeros, which
+    stay unwritten and unresident); returns the value of every unwritten row as of the end of
+    iteration ``it`` (float32, like a written one)."""
+    n, deg = tau.shape
+    for i in range(n):
+        if tau[i, 0] == 0.0:
+            continue
+        f = decay[it - last[i]]
+        for d in range(deg):
+            tau[i, d] = _settled(tau[i, d], f, tau_min, tau_max)
+        last[i] = it
+    return np.float32(_settled(tau_init, decay[it], tau_min, tau_max))
 
 
 @njit(cache=True)

@@ -29,7 +29,7 @@ from gdgaco_mav.config import PlannerParams
 from gdgaco_mav.plan import _aco_kernels as ak
 from gdgaco_mav.plan import _graph_kernels as gk
 from gdgaco_mav.plan.problem import Problem
-from gdgaco_mav.plan.result import PlanResult, PlanStatus, empty_result, path_result
+from gdgaco_mav.plan.result import Pheromone, PlanResult, PlanStatus, empty_result, lazy_zeros, path_result
 from gdgaco_mav.plan.termination import Termination
 
 log = logging.getLogger(__name__)
@@ -39,14 +39,20 @@ _STEPS_PER_SIDE = 4
 _MIN_STEPS = 256
 
 
-def _initial_pheromone(problem: Problem, params: PlannerParams, warm, tau_min: float, tau_max: float) -> np.ndarray:
+def _initial_pheromone(problem: Problem, params: PlannerParams, warm, tau_min: float,
+                       tau_max: float) -> tuple[np.ndarray, float]:
+    """``(tau, tau_init)``: a :func:`lazy_zeros` table (a row of zeros holds ``tau_init``, see
+    ``_aco_kernels``) with the warm start's written rows, clipped to [tau_min, tau_max]."""
     shape = problem.cost.shape
-    if warm is not None and warm.pheromone is not None:
-        if warm.pheromone.shape == shape:
-            return np.clip(warm.pheromone, tau_min, tau_max, out=np.empty(shape, dtype=np.float32))
-        log.warning("warm start ignored: pheromone shape %s does not match the graph %s",
-                    warm.pheromone.shape, shape)
-    return np.full(shape, params.tau0, dtype=np.float32)
+    tau = lazy_zeros(shape, np.float32)
+    ph = warm.pheromone if warm is not None else None
+    if ph is not None:
+        if ph.shape == shape:
+            rows = ph.written()
+            tau[rows] = np.clip(ph.values[rows], tau_min, tau_max)
+            return tau, float(np.clip(np.float32(ph.rest), tau_min, tau_max))
+        log.warning("warm start ignored: pheromone shape %s does not match the graph %s", ph.shape, shape)
+    return tau, float(np.float32(params.tau0))
 
 
 def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_start: PlanResult | None,
@@ -75,15 +81,16 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
         max_nodes = max(max_nodes, 3 * len(greedy))
     max_nodes = min(max_nodes, n)
 
-    tau = _initial_pheromone(problem, params, warm_start, tau_min, min(tau_max, 3.4e38))
-    last = np.zeros(n, dtype=np.int32)
+    tau, tau_init = _initial_pheromone(problem, params, warm_start, tau_min, min(tau_max, 3.4e38))
+    # per-node scratch: zeros, resident only where the ants go
+    last = lazy_zeros((n,), np.int32)
     decay = (1.0 - params.rho) ** np.arange(params.iterations + 2, dtype=np.float64)
-    stamp = np.zeros(n, dtype=np.int32)
+    stamp = lazy_zeros((n,), np.int32)
     ants = params.ants
     trails = np.zeros((ants, max_nodes), dtype=np.int32)
     trail_dirs = np.zeros((ants, max_nodes), dtype=np.int32)
     trail_len = np.zeros(ants, dtype=np.int64)
-    visits = np.zeros(n, dtype=np.int32)
+    visits = lazy_zeros((n,), np.int32)
     reached = np.zeros(ants, dtype=np.bool_)
     ant_cost = np.zeros(ants)
     ant_len = np.zeros(ants)
@@ -94,7 +101,7 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     obs_weight = params.g1 / params.g2 if params.g2 > 0 else 1.0
 
     local_search = params.local_search and not paper and problem.moving.shape[0] > 0
-    repair_stamp = np.zeros(n if local_search else 1, dtype=np.int32)
+    repair_stamp = lazy_zeros((n if local_search else 1,), np.int32)
     repair_id = 0
     repair_out = np.zeros(max_nodes, dtype=np.int64)
 
@@ -106,9 +113,9 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
     it = 0
     stop = "iterations"
     for it in range(1, params.iterations + 1):
-        gk_args = (problem.cost, problem.offsets, problem.planar_m, problem.deg_count, h,
-                   tau, last, it, decay, tau_min, problem.start, problem.goal, eta_mode, params.alpha, params.beta,
-                   nx, problem.n_layers, t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m,
+        gk_args = (problem.cost, problem.offsets, problem.planar_m, problem.deg_count, h, tau, tau_init, last, it,
+                   decay, tau_min, problem.start, problem.goal, eta_mode, params.alpha, params.beta, nx,
+                   problem.n_layers, t.x_min_m, t.y_max_m, t.resolution_m, problem.node_z_m,
                    problem.moving, problem.separation_m, problem.speed_m_s, problem.start_time_s,
                    rng_state, stamp, 1 + (it - 1) * ants, trails, trail_dirs, trail_len, reached,
                    ant_cost, ant_len)
@@ -133,9 +140,10 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
                 best_dirs = gk.path_edges(problem.cost, problem.dirs, nx, problem.n_layers,
                                           cand.astype(np.int64)).astype(np.int32)
                 improved = True
-        ak.update_pheromone(problem.cost, problem.offsets, problem.planar_m, problem.energy_model, h, problem.clearance_m,
-                            tau, last, it, decay, tau_min, tau_max, params.rho, params.gain_lambda, params.gain,
-                            mode, trails, trail_dirs, trail_len, reached, ant_cost, lower_bound, d_ref, e_ref,
+        ak.update_pheromone(problem.cost, problem.offsets, problem.planar_m, problem.energy_model, h,
+                            problem.clearance_m, tau, tau_init, last, it, decay, tau_min, tau_max, params.rho,
+                            params.gain_lambda, params.gain, mode, trails, trail_dirs, trail_len, reached, ant_cost,
+                            lower_bound, d_ref, e_ref,
                             problem.separation_m, obs_weight, nx, problem.n_layers, t.x_min_m, t.y_max_m,
                             t.resolution_m, problem.node_z_m, goal_xyz, problem.goal,
                             best_trail, best_dirs, len(best_trail), elite_weight, visits)
@@ -152,8 +160,8 @@ def plan_gdgaco(problem: Problem, *, params: PlannerParams, seed: int, warm_star
         if why:
             stop = why
             break
-    ak.materialise(tau, last, it, decay, tau_min, tau, min(tau_max, 3.4e38))  # in place: tau is done
-    pheromone = tau
+    rest = ak.settle(tau, tau_init, last, it, decay, tau_min, min(tau_max, 3.4e38))  # in place: tau is done
+    pheromone = Pheromone(tau, float(rest))
     elapsed = time.perf_counter() - t_start
     log.debug("gdgaco: %d iterations, stop=%s, best=%.3f, bound=%.3f", it, stop, best_cost, lower_bound)
     if not math.isfinite(best_cost):

@@ -469,8 +469,8 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
         n_layers=n_layers, layers_agl_m=layers, start=start, goal=goal,
         start_xy=(float(start_xy[0]), float(start_xy[1])), goal_xy=(float(goal_xy[0]), float(goal_xy[1])),
         start_time_s=float(start_time_s), cost=cost, offsets=(dirs[:, 0] * nx + dirs[:, 1]) * n_layers + dirs[:, 2],
-        planar_m=planar, energy_model=energy_model, opp=_opposites(dirs), dirs=dirs, deg_count=deg_count, node_z_m=node_z,
-        clearance_m=clearance, traversable=traversable, static_obstacles=static,
+        planar_m=planar, energy_model=energy_model, opp=_opposites(dirs), dirs=dirs, deg_count=deg_count,
+        node_z_m=node_z, clearance_m=clearance, traversable=traversable, static_obstacles=static,
         moving_obstacles=moving, moving=_moving_array(moving), separation_m=sep, speed_m_s=speed,
         e_ref_j_m=e_ref)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import math
+import mmap
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,52 @@ class PlanStatus(enum.Enum):
     INVALID_INPUT = "invalid_input"
 
 
+#: arrays from this size on get a mapping of their own in :func:`lazy_zeros` (below it the
+#: mapping's page faults cost more than the memory saved: 0.8 ms in a 8 ms plan on a 240x240 grid;
+#: numpy advises blocks from 4 MiB into huge pages)
+LAZY_MIN_BYTES = 4 << 20
+
+
+def lazy_zeros(shape: tuple[int, ...], dtype) -> np.ndarray:
+    """A zero-filled array; from :data:`LAZY_MIN_BYTES` on, on an anonymous private memory
+    mapping of its own, where a page becomes resident only when written, 4 KB at a time.
+    (``np.zeros`` of a large array may come from a reused heap block, memset whole, and numpy
+    advises large blocks into 2 MB transparent huge pages, which a single write fills whole: a
+    colony's scattered writes would make all of it resident.)"""
+    count = int(np.prod(shape, dtype=np.int64))
+    nbytes = count * np.dtype(dtype).itemsize
+    if nbytes < LAZY_MIN_BYTES:
+        return np.zeros(shape, dtype=dtype)
+    private = getattr(mmap, "MAP_PRIVATE", None)  # a shared mapping would allocate a page on every read
+    buf = mmap.mmap(-1, max(nbytes, 1)) if private is None else mmap.mmap(-1, max(nbytes, 1), flags=private)
+    return np.frombuffer(buf, dtype=dtype, count=count).reshape(shape)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Pheromone:
+    """GDGACO's pheromone at the end of a run, per edge slot (n, D): ``values[i]`` for the nodes
+    the colony wrote (every value >= tau_min > 0), a row of zeros for all others, which hold
+    ``rest``. The unwritten rows are never resident (``values`` is a :func:`lazy_zeros` array)."""
+
+    values: np.ndarray  #: (n, D) float32
+    rest: float  #: pheromone of every unwritten edge (a float32 value)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.values.shape
+
+    def written(self) -> np.ndarray:
+        """Ids of the nodes with a row of their own."""
+        return np.flatnonzero(self.values[:, 0])
+
+    def dense(self) -> np.ndarray:
+        """(n, D) float32 value of every edge slot (a full copy: for tests and figures)."""
+        out = np.full(self.values.shape, self.rest, dtype=np.float32)
+        rows = self.written()
+        out[rows] = self.values[rows]
+        return out
+
+
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class PlanResult:
     status: PlanStatus
@@ -39,7 +86,7 @@ class PlanResult:
     plan_time_s: float
     iterations: int
     history: tuple[tuple[float, float], ...]  #: (best cost, elapsed s) per iteration
-    pheromone: np.ndarray | None = None
+    pheromone: Pheromone | None = None  #: GDGACO / MACO: the colony's pheromone, for warm starts
 
     @property
     def ok(self) -> bool:

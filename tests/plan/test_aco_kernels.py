@@ -11,6 +11,7 @@ from gdgaco_mav.config import PlannerParams
 from gdgaco_mav.energy.models import ground_edge_energy_rise_j
 from gdgaco_mav.plan import _aco_kernels as ak
 from gdgaco_mav.plan import build_problem, plan
+from gdgaco_mav.plan.result import Pheromone
 from gdgaco_mav.world.obstacles import Cylinder, MovingObstacle
 
 MASK64 = (1 << 64) - 1
@@ -166,8 +167,8 @@ def slow_update(p, h, tau, ants, mode, rho, lam, tau_min, tau_max, lower_bound, 
     return out
 
 
-def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_max, state, n_ants, max_nodes,
-                lower_bound, d_ref, e_ref, obs_weight, elite, elite_weight):
+def run_kernels(p, h, tau, tau_init, last, it, mode, alpha, beta, rho, lam, tau_min, tau_max, state, n_ants,
+                max_nodes, lower_bound, d_ref, e_ref, obs_weight, elite, elite_weight):
     n = p.n_nodes
     decay = (1.0 - rho) ** np.arange(10)
     t = p.terrain
@@ -177,7 +178,7 @@ def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_m
     reached = np.zeros(n_ants, np.bool_)
     costs, lens = np.zeros(n_ants), np.zeros(n_ants)
     rng_state = np.array([state], dtype=np.uint64)
-    ak.construct_ants(p.cost, p.offsets, p.planar_m, p.deg_count, h, tau, last, it, decay, tau_min,
+    ak.construct_ants(p.cost, p.offsets, p.planar_m, p.deg_count, h, tau, tau_init, last, it, decay, tau_min,
                       p.start, p.goal, mode, alpha, beta, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m,
                       p.node_z_m, p.moving, p.separation_m, p.speed_m_s, p.start_time_s, rng_state,
                       np.zeros(n, np.int32), 1, trails, dirs, tl, reached, costs, lens)
@@ -185,13 +186,13 @@ def run_kernels(p, h, tau, last, it, mode, alpha, beta, rho, lam, tau_min, tau_m
     el = np.array(elite if elite is not None else [], np.int32)
     nbr = p.neighbour_table()
     el_dirs = np.array([int(np.flatnonzero(nbr[i] == j)[0]) for i, j in zip(el[:-1], el[1:])], np.int32)
-    ak.update_pheromone(p.cost, p.offsets, p.planar_m, p.energy_model, h, p.clearance_m, tau, last, it, decay, tau_min,
-                        tau_max, rho, lam, True, mode, trails, dirs, tl, reached, costs, lower_bound, d_ref, e_ref,
+    ak.update_pheromone(p.cost, p.offsets, p.planar_m, p.energy_model, h, p.clearance_m, tau, tau_init, last, it,
+                        decay, tau_min, tau_max, rho, lam, True, mode, trails, dirs, tl, reached, costs, lower_bound, d_ref, e_ref,
                         p.separation_m, obs_weight, t.shape[1], 1, t.x_min_m, t.y_max_m, t.resolution_m, p.node_z_m,
                         goal_xyz, p.goal, el, el_dirs, len(el), elite_weight, np.zeros(n, np.int32))
     ants = [(trails[k, :tl[k]].tolist(), bool(reached[k]), costs[k]) for k in range(n_ants)]
-    ak.materialise(tau, last, it, decay, tau_min, tau)
-    return ants, tau
+    rest = ak.settle(tau, tau_init, last, it, decay, tau_min)
+    return ants, Pheromone(tau, float(rest)).dense()
 
 
 @pytest.mark.parametrize("mode", [ak.MODE_DEFAULT, ak.MODE_PAPER])
@@ -205,11 +206,16 @@ def test_one_iteration__matches_the_slow_reference(hills_terrain, xy_of, ugv, mo
     h = p.cost_to_go()
     rng = np.random.default_rng(5)
     tau0 = rng.uniform(0.05, 2.0, p.cost.shape).astype(np.float32)
+    # every third node never written (a row of zeros holds tau_init): the lazy table's convention
+    tau_init = float(np.float32(0.7))
+    lazy = tau0.copy()
+    lazy[::3] = 0.0
+    tau0[::3] = tau_init
     state = 0x9E3779B97F4A7C15
     params = dict(rho=0.5, lam=0.5, tau_min=0.01, tau_max=5.0, d_ref=30.0, e_ref=p.e_ref_j_m * 30.0,
                   obs_weight=1.0, lower_bound=float(h[p.start]))
     elite = None
-    ants, tau_fast = run_kernels(p, h, tau0.copy(), np.zeros(p.n_nodes, np.int32), 1, mode, alpha, beta,
+    ants, tau_fast = run_kernels(p, h, lazy, tau_init, np.zeros(p.n_nodes, np.int32), 1, mode, alpha, beta,
                                  state=state, n_ants=20, max_nodes=60, elite=elite, elite_weight=1.0, **params)
     ref_ants = slow_construct(p, h, tau0, mode, alpha, beta, XorShift(state), 20, 60)  # 20: some ant reaches
     assert [a[0] for a in ants] == [a[0] for a in ref_ants]
