@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from gdgaco_mav.companion.daemon import Candidate
-from gdgaco_mav.companion.heap import cap_mmap_threshold, trim_heap
+from gdgaco_mav.companion.footprint import cap_mmap_threshold, skip_numba_blas_probe, trim_heap
 from gdgaco_mav.companion.worker import LazyCandidates
 from gdgaco_mav.config import PlannerParams, ThreatParams, VehicleProfile
 from gdgaco_mav.geo.terrain import Terrain
@@ -40,6 +40,7 @@ class RoutePlanner:
                  threat: ThreatParams, static_obstacles: Sequence = (), autopilot: str = "ardupilot",
                  alt_frame: str = "relative", seed: int = 0, time_budget_s: float | None = None,
                  replan_time_budget_s: float = 1.0, planner: str = "gdgaco") -> None:
+        skip_numba_blas_probe()  # before the first kernel: numba without scipy.linalg (companion/footprint.py)
         self.planner_name = planner
         self.terrain = terrain
         self.profile = profile
@@ -66,10 +67,10 @@ class RoutePlanner:
     def initial(self, now_s: float, position_xyz: np.ndarray, tracks: Sequence[MovingObstacle], *,
                 termination: Termination | None = None) -> Candidate | None:
         start_xy = (float(position_xyz[0]), float(position_xyz[1]))
-        cap_mmap_threshold()  # freed arrays leave the process (companion/heap.py: -12 MB peak on a full tile)
+        cap_mmap_threshold()  # freed arrays leave the process (companion/footprint.py: -12 MB peak on a full tile)
         self.problem = build_problem(self.terrain, self.profile, start_xy, self.goal_xy,
                                      obstacles=self.static + tuple(tracks), start_time_s=now_s, params=self.params)
-        trim_heap()  # the build's freed temporaries back to the OS before the colony allocates (companion/heap.py)
+        trim_heap()  # the build's freed temporaries back to the OS before the colony allocates (companion/footprint.py)
         res = plan(self.problem, planner=self.planner_name, params=self.params, seed=self.seed,
                    time_budget_s=self.time_budget_s, termination=termination)
         self.calls += 1

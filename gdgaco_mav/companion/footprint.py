@@ -1,4 +1,5 @@
-"""Hand freed heap memory back to the operating system (glibc), for the long-running daemon.
+"""The daemon's memory footprint: freed heap memory back to the OS (glibc), and no scipy.linalg
+for numba's BLAS probe.
 
 Building a planning problem on a full tile allocates and frees tens of MB of numpy temporaries.
 glibc keeps freed chunks of its heap (and raises its mmap threshold after each large free, so
@@ -14,6 +15,13 @@ daemon's planning step (:meth:`gdgaco_mav.companion.planning.RoutePlanner.initia
 Measured on the N50E008 tile (whole tile in the window, UGV, daemon against the fake autopilot):
 peak VmHWM 338 MB without either, 331-332 with the trim, 326-327 with both (three runs each);
 build and plan CPU time unchanged. No-ops where there is no glibc.
+
+:func:`skip_numba_blas_probe` (when the daemon's planner is set up): numba, when its CPU target
+first loads (the first kernel call), imports ``scipy.linalg`` only to learn whether BLAS exists
+for the inner products of a few numpy functions (``numba/np/arraymath.py: _HAVE_BLAS``); no
+kernel of ours uses them, and ``np.dot`` in a kernel would still import it when compiled. Loading
+that probe without ``scipy.linalg`` saves ~13 MB (anonymous and file-backed); measured on the
+N50E008 tile (UGV, whole tile): daemon peak VmHWM 306 -> 291-296 MB.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+import importlib
 import logging
 import sys
 
@@ -63,3 +72,19 @@ def trim_heap() -> bool:
     if libc is None:
         return False
     return bool(libc.malloc_trim(0))
+
+
+def skip_numba_blas_probe() -> bool:
+    """Import numba's ``numba.np.arraymath`` (where the probe runs) with ``scipy.linalg`` made
+    unimportable for that moment, then restore the import system. True when the probe was
+    skipped; False when it had already run or ``scipy.linalg`` was already imported (nothing to
+    save), so it is harmless to call at any time."""
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return False
+    sys.modules["scipy.linalg"] = None  # type: ignore[assignment]  # import scipy.linalg.* -> ImportError
+    try:
+        importlib.import_module("numba.np.arraymath")
+    finally:
+        del sys.modules["scipy.linalg"]
+    log.debug("numba loaded without scipy.linalg (BLAS probe skipped)")
+    return True
