@@ -404,6 +404,7 @@ def build_problem(terrain: Terrain, profile: VehicleProfile, start_xy: tuple[flo
     else:
         bk.cell_heights(surf.raster.heights_m, uu, vv, NEAREST_TIE_PX, False, z_cells)  # = geo.source.bilinear
     node_z = (z_cells[:, None] + layers[None, :]).ravel()
+    del z_cells  # 8 bytes a cell, not held through the terrain checks
     # static obstacle clearance (eq. 10) on node centres
     if static:
         rr, cc = np.divmod(np.arange(ny * nx), nx)
