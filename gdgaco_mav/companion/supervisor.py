@@ -45,6 +45,7 @@ from gdgaco_mav.companion.gcs import GcsNotifier
 from gdgaco_mav.companion.intent import Intent, ViaPlanner, intent_from_items
 from gdgaco_mav.companion.service import Backoff, StateDir, StopFlag
 from gdgaco_mav.errors import LinkError, MissionTransferError
+from gdgaco_mav.link.telemetry import request_message_command
 
 log = logging.getLogger(__name__)
 
@@ -220,12 +221,17 @@ class CompanionService:
             try:
                 link = self._open_link()
                 try:
+                    # ask for the heartbeat instead of waiting up to 1 s for the 1 Hz one (as MAVSDK
+                    # and QGC do at connect); lost when a udpin link has no peer yet: then it is waited for
+                    link.send(request_message_command(link.target_system, link.target_component, 0))
                     link.wait_heartbeat(timeout_s=self.o.heartbeat_timeout_s if first else min(
                         self.o.heartbeat_timeout_s, 3.0))
                 except BaseException:
                     link.close()
                     raise
                 link.request_streams()
+                for msg_id in (33, 242):  # GLOBAL_POSITION_INT, HOME_POSITION now, not at the streams' first tick
+                    link.send(request_message_command(link.target_system, link.target_component, msg_id))
                 self._ask_own_icao(link)
                 s = link.telemetry.state
                 self.events("connected", autopilot=AUTOPILOT_NAMES.get(s.autopilot, str(s.autopilot)),

@@ -246,6 +246,13 @@ def statustext_message(text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> 
     return mavlink.MAVLink_statustext_message(int(severity), raw, 0, 0)
 
 
+def request_message_command(target_system: int, target_component: int, msg_id: int) -> Any:
+    """COMMAND_LONG MAV_CMD_REQUEST_MESSAGE: the message once, now (real ArduCopter 4.7 SITL: ACCEPTED
+    and the message within ~5 ms, HEARTBEAT included; HOME_POSITION only once home is set)."""
+    return mavlink.MAVLink_command_long_message(target_system, target_component, mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                                0, float(msg_id), 0, 0, 0, 0, 0, 0)
+
+
 def message_interval_command(target_system: int, target_component: int, msg_id: int, rate_hz: float) -> Any:
     """COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL (param2 in µs; 0 Hz → -1 = stop the stream)."""
     interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz

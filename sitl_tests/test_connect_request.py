@@ -1,0 +1,25 @@
+"""The daemon asks for the autopilot's heartbeat at connect (MAV_CMD_REQUEST_MESSAGE, as MAVSDK
+and QGC do) instead of waiting for the next 1 Hz one: against a fake autopilot whose periodic
+heartbeat never comes, it still connects, plans and uploads. (Real ArduCopter 4.7 SITL answers
+the request with ACCEPTED and a HEARTBEAT within ~5 ms: sitl_tests/test_gcs_view.py.)"""
+
+from __future__ import annotations
+
+import pytest
+
+from gdgaco_mav.cli import main
+from sitl_tests.test_companion_service import _companion, _events, _fake
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+
+
+def test_daemon_connects_on_the_requested_heartbeat_without_the_periodic_one(tmp_path):
+    ap = _fake()
+    try:
+        ap.call(lambda core: setattr(core, "_last_heartbeat", float("inf")))  # no 1 Hz heartbeat from now on
+        main(_companion(ap.url, tmp_path, "--goal", "50.13,8.515", "--max-time", "4"))
+        kinds = [e["event"] for e in _events(tmp_path / "events.jsonl")]
+        assert "connected" in kinds and "upload" in kinds
+        assert ap.received.get("COMMAND_LONG", 0) >= 1
+    finally:
+        ap.stop()
