@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from gdgaco_mav.companion.footprint import MMAP_THRESHOLD_BYTES, cap_mmap_threshold, trim_heap
+from gdgaco_mav.companion.footprint import trim_heap
 
 glibc = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc only")
 
@@ -27,16 +27,33 @@ def _mapped_bytes() -> int:
     return int(libc.mallinfo2().hblkhd)
 
 
-@glibc
-def test_cap_mmap_threshold__a_freed_large_array_does_not_send_later_arrays_to_the_heap():
+_CAP_IN_FRESH_PROCESS = """
+import sys
+import numpy as np
+import tests.companion.test_footprint as t
+from gdgaco_mav.companion.footprint import MMAP_THRESHOLD_BYTES, cap_mmap_threshold
+if sys.argv[1] == "cap":
     assert cap_mmap_threshold() is True and cap_mmap_threshold() is True  # once per process
-    big = np.ones(20 << 17)  # 20 MB: without the cap, freeing it raises glibc's threshold to 20 MB
-    del big
-    before = _mapped_bytes()
-    a = np.ones(MMAP_THRESHOLD_BYTES)  # 1 MB (8 x the threshold): mapped on its own, returned when freed
-    assert _mapped_bytes() - before >= a.nbytes
-    del a
-    assert _mapped_bytes() <= before
+big = np.ones(20 << 17)  # 20 MB: without the cap, freeing it raises glibc's threshold to 20 MB
+del big
+before = t._mapped_bytes()
+a = np.ones(MMAP_THRESHOLD_BYTES)  # 1 MB (8 x the threshold)
+print(t._mapped_bytes() - before >= a.nbytes)
+"""
+
+
+@glibc
+def test_cap_mmap_threshold__a_freed_large_array_does_not_send_later_arrays_to_the_heap(repo_root):
+    import subprocess
+
+    _mapped_bytes()  # skips without mallinfo2
+    got = {}
+    for mode in ("cap", "default"):  # a fresh interpreter: glibc serves a request from free heap chunks first
+        out = subprocess.run([sys.executable, "-c", _CAP_IN_FRESH_PROCESS, mode], capture_output=True, text=True,
+                             timeout=60, cwd=repo_root)
+        assert out.returncode == 0, out.stderr[-2000:]
+        got[mode] = out.stdout.split()[-1]
+    assert got == {"cap": "True", "default": "False"}  # mapped on its own only with the cap
 
 
 @glibc
