@@ -22,7 +22,7 @@ from gdgaco_mav.link.mavlink import mavlink
 from sitl_tests.gcs import FakeClockGcs
 from sitl_tests.mock_core import build_core
 from sitl_tests.mock_vehicle import flat_ground
-from sitl_tests.real.gcs_flow import gcs_sees_replacement, straight_mission
+from sitl_tests.real.gcs_flow import gcs_sees_replacement, request_answers, straight_mission
 from sitl_tests.test_real_captures import VEHICLE, read_capture
 
 pytestmark = pytest.mark.sitl
@@ -168,3 +168,8 @@ def test_a_second_station_on_the_fake_sees_the_in_flight_replacement_and_downloa
     assert view.kinds_after_same_count == {"autopilot_text", "companion_text"}
     assert {"mis_total", "total"} <= view.kinds_after_grow  # the count grew: MIS_TOTAL and MISSION_CURRENT
     assert view.download_differences == [] and view.downloaded == view.final == 9
+    # the same requests as sitl_tests/real/test_gcs_view.py makes of real ArduCopter, the same answers
+    answers = request_answers(ap.url)
+    assert answers[0] == (0, True) and answers[148] == (0, True) and answers[242] == (0, True)
+    assert answers[9999] == (4, False)
+    assert answers["MIS_TOTAL"] == (9.0, 4, 65535) and answers["NO_SUCH_PARAM"] is None

@@ -156,3 +156,39 @@ def _download(gcs, timeout_s: float = 3.0) -> list[MissionItem]:
                                  param4=m.param4, x=int(m.x), y=int(m.y), z=m.z, mission_type=m.mission_type))
     gcs.mav.mission_ack_send(1, 1, 0, 0)
     return items
+
+
+def request_answers(url: str, msg_ids=(0, 148, 242, 9999), params=("MIS_TOTAL", "NO_SUCH_PARAM"),
+                    wait_s: float = 1.0) -> dict:
+    """What an autopilot answers a station's MAV_CMD_REQUEST_MESSAGE (per id: the COMMAND_ACK result
+    and whether the message came within ``wait_s``) and PARAM_REQUEST_READ (per name: the
+    (value, type, index) of the PARAM_VALUE, or None)."""
+    gcs = mavutil.mavlink_connection(url, source_system=GCS_SYSID, source_component=GCS_COMPID)
+    out: dict = {}
+    try:
+        gcs.wait_heartbeat(timeout=30)
+        for mid in msg_ids:
+            gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mid, 0, 0, 0, 0, 0, 0)
+            ack, came = None, False
+            end = time.monotonic() + wait_s
+            while time.monotonic() < end and not (ack is not None and came):
+                m = gcs.recv_match(blocking=True, timeout=0.05)
+                if m is None or m.get_srcSystem() != 1 or m.get_srcComponent() != 1:
+                    continue
+                if m.get_type() == "COMMAND_ACK" and m.command == mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE:
+                    ack = m.result
+                elif m.get_msgId() == mid:
+                    came = True
+            out[mid] = (ack, came)
+        for name in params:
+            gcs.mav.param_request_read_send(1, 1, name.encode(), -1)
+            got = None
+            end = time.monotonic() + wait_s
+            while time.monotonic() < end and got is None:
+                m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.05)
+                if m is not None and m.param_id == name:
+                    got = (m.param_value, m.param_type, m.param_index)
+            out[name] = got
+    finally:
+        gcs.close()
+    return out
