@@ -276,9 +276,10 @@ def dilate_max(a: np.ndarray, footprint: np.ndarray) -> np.ndarray:
     arrays: a logical or), edges replicated: ``scipy.ndimage.grey_dilation(a, footprint=...,
     mode="nearest")`` for a footprint symmetric about its centre (odd sides), which is what the
     guard raster and the planner's gentle-cell test use. Pure numpy (the daemon does not import
-    scipy): each footprint row that is an interval ``[-w, w]`` takes a running maximum over ``w``
-    built once per ``w``; other rows one pass per offset. Memory: the padded array and a few of
-    its size."""
+    scipy): one running maximum over columns, widened in place from the narrowest footprint row
+    to the widest, serves every row that is an interval ``[-w, w]``; other rows take one pass per
+    offset. Memory: the padded array, the running maximum and the output, whatever the
+    footprint."""
     a = np.asarray(a)
     foot = np.asarray(footprint, dtype=bool)
     if foot.ndim != 2 or foot.shape[0] % 2 == 0 or foot.shape[1] % 2 == 0:
@@ -290,36 +291,32 @@ def dilate_max(a: np.ndarray, footprint: np.ndarray) -> np.ndarray:
     if not foot.any():
         raise ValueError("footprint: empty")
     pad = np.pad(a, ((rv, rv), (ru, ru)), mode="edge")
-    spans: dict[int, np.ndarray] = {}  # w -> max of pad over columns [c - w, c + w] (pad rows, grid cols)
-
-    def span(w: int) -> np.ndarray:
-        if w not in spans:
-            done = max((k for k in spans if k < w), default=None)
-            if done is None:
-                m, done = pad[:, ru:ru + cols].copy(), 0
-            else:
-                m = spans[done].copy()
-            for k in range(done + 1, w + 1):
-                np.maximum(m, pad[:, ru - k:ru - k + cols], out=m)
-                np.maximum(m, pad[:, ru + k:ru + k + cols], out=m)
-            spans[w] = m
-        return spans[w]
-
+    by_width: dict[int, list[int]] = {}  # w -> footprint rows that are the interval [-w, w]
     out = None
     for i in range(foot.shape[0]):
         ks = np.flatnonzero(foot[i]) - ru
         if ks.size == 0:
             continue
         w = int(ks[-1])
-        if ks.size == 2 * w + 1:  # the interval [-w, w]
-            parts = [span(w)[i:i + rows]]
-        else:
-            parts = [pad[i:i + rows, ru + k:ru + k + cols] for k in ks.tolist()]
-        for part in parts:
-            if out is None:
-                out = part.copy()
-            else:
-                np.maximum(out, part, out=out)
+        if ks.size == 2 * w + 1:
+            by_width.setdefault(w, []).append(i)
+            continue
+        for k in ks.tolist():  # a row with gaps: one pass per offset
+            part = pad[i:i + rows, ru + k:ru + k + cols]
+            out = part.copy() if out is None else np.maximum(out, part, out=out)
+    # one running maximum over columns [c - w, c + w], widened in place from the narrowest row to
+    # the widest: memory is the padded array, this one and the output, whatever the footprint
+    span, done = None, 0
+    for w in sorted(by_width):
+        if span is None:
+            span = pad[:, ru:ru + cols].copy()
+        for k in range(done + 1, w + 1):
+            np.maximum(span, pad[:, ru - k:ru - k + cols], out=span)
+            np.maximum(span, pad[:, ru + k:ru + k + cols], out=span)
+        done = w
+        for i in by_width[w]:
+            part = span[i:i + rows]
+            out = part.copy() if out is None else np.maximum(out, part, out=out)
     return out
 
 

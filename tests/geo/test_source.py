@@ -195,3 +195,20 @@ def test_bilinear_grad__float32_raster_reads_like_its_float64_copy():
     u, v = rng.uniform(-2, 32, 500), rng.uniform(-2, 42, 500)
     for a, b in zip(bilinear_grad(z, u, v), bilinear_grad(z.astype(np.float64), u, v)):
         assert a.dtype == np.float64 and np.array_equal(a, b)
+
+
+def test_dilate_max__memory_does_not_grow_with_the_footprint():
+    import tracemalloc
+
+    from gdgaco_mav.geo.source import dilate_max
+
+    z = np.random.default_rng(6).uniform(0, 500, (300, 300)).astype(np.float32)
+    dv, du = np.mgrid[-15:16, -15:16]
+    foot = np.hypot(du, dv) <= 15.0  # 16 different row widths
+    tracemalloc.start()
+    try:
+        dilate_max(z, foot)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 * z.nbytes  # the padded copy, one running maximum, the output
