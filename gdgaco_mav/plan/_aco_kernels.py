@@ -24,8 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
-from gdgaco_mav.plan._graph_kernels import (clearance_at, edge_dir, edge_energy, edge_length, moving_edge_distance,
-                                            node_xy)
+from gdgaco_mav.plan._graph_kernels import (clearance_at, edge_dir, edge_length, edge_length_energy,
+                                            moving_edge_distance, node_xy)
 
 INF = math.inf
 
@@ -257,9 +257,9 @@ def update_pheromone(cost, off, planar, ev, h, clearance, tau, tau_init, last, i
             j = i + off[d]
             cl = clearance_at(clearance, i)
             obs_term = 1.0 if not cl < INF else cl / (cl + sep_m)
-            e = edge_energy(ev, planar, node_z, i, j, d)
+            ln, e = edge_length_energy(ev, planar, node_z, i, j, d)
             e_term = e_ref / e if e > 0.0 else 1.0
-            tau[i, d] += q * (d_ref / edge_length(planar, node_z, i, j, d) + e_term + obs_term) / 3.0
+            tau[i, d] += q * (d_ref / ln + e_term + obs_term) / 3.0
     # gain eq. 18-21 on every ant's trail: a node passed by c ants gets c times its gain, computed
     # once (the gain of a node does not depend on the ant)
     if gain_on:

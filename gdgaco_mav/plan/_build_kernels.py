@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from gdgaco_mav.plan._graph_kernels import edge_energy
+from gdgaco_mav.plan._graph_kernels import edge_length_energy
 
 
 @njit(cache=True)
@@ -269,7 +269,7 @@ def edge_costs(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs, planar, 
     """``cost[i, d] = G2 ((1 - w) d + w max(E, 0) / e_ref) + G1 d phi_j`` for the edge (i, d) → j,
     +inf where there is no edge (off the grid or the layers, not traversable at either end, or
     refused by the terrain check); ``d`` is the surface length (eq. 3) and ``E`` the edge energy
-    (``_graph_kernels.edge_energy``, both as float32), ``deg_count[i]`` the edges leaving i."""
+    (``_graph_kernels.edge_length_energy``, both as float32), ``deg_count[i]`` the edges leaving i."""
     n_dirs = dirs.shape[0]
     for i in range(cost.shape[0]):
         cell = i // n_layers
@@ -288,10 +288,8 @@ def edge_costs(node_z, traversable, terrain_ok, ny, nx, n_layers, dirs, planar, 
             if not (traversable[i] and traversable[j] and terrain_ok[i, d]):
                 cost[i, d] = np.inf
                 continue
-            h = node_z[j] - node_z[i]
-            p = planar[d]
-            ln = np.float32(math.sqrt(p * p + h * h))
-            en = edge_energy(ev, planar, node_z, i, j, d)
+            ln64, en = edge_length_energy(ev, planar, node_z, i, j, d)
+            ln = np.float32(ln64)
             e = en if en > 0.0 else 0.0
             cc = g2 * ((1.0 - w) * ln + w * e / e_ref)
             if has_phi:

@@ -119,16 +119,23 @@ def clearance_at(clearance, i):
     return clearance[i] if clearance.shape[0] > 0 else INF
 
 
-@njit(cache=True)
-def edge_energy(ev, planar, node_z, i, j, d):
-    """Energy (J, a float32 value) of the edge (i, d) → j: the model of ``ev`` on the float32 rise
-    and surface length the edge objective was built from (``_build_kernels.edge_costs``), so the
-    colony's energy is exactly the one folded into ``cost``."""
+@njit(cache=True, inline="always")
+def edge_length_energy(ev, planar, node_z, i, j, d):
+    """``(length, energy)`` of the edge (i, d) → j: :func:`edge_length` (float64) and the energy
+    (J, a float32 value) of the model of ``ev`` on the float32 rise and surface length the edge
+    objective was built from (``_build_kernels.edge_costs``), so the colony's energy is exactly
+    the one folded into ``cost``."""
     h = node_z[j] - node_z[i]
     p = planar[d]
-    length = np.float32(math.sqrt(p * p + h * h))
-    rise = np.float32(h)
-    return np.float32(edge_energy_j(ev, p, np.float64(rise), np.float64(length)))
+    length = math.sqrt(p * p + h * h)
+    e = edge_energy_j(ev, p, np.float64(np.float32(h)), np.float64(np.float32(length)))
+    return length, np.float32(e)
+
+
+@njit(cache=True)
+def edge_energy(ev, planar, node_z, i, j, d):
+    """The energy of :func:`edge_length_energy`."""
+    return edge_length_energy(ev, planar, node_z, i, j, d)[1]
 
 
 @njit(cache=True)
