@@ -69,7 +69,8 @@ GROUND_DIRS = np.array([(-1, -1, 0), (-1, 0, 0), (-1, 1, 0), (0, -1, 0),
 #: air neighbour offsets: all 26 non-zero (drow, dcol, dlayer) in {-1, 0, 1}³
 AIR_DIRS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
                      if (a, b, c) != (0, 0, 0)], dtype=np.int64)
-#: largest graph (nodes × degree) build_problem accepts (about 17 bytes per edge slot)
+#: largest graph (nodes × degree) build_problem accepts (about 5 bytes per edge slot while it
+#: builds: the cost table and the terrain checks' flags; 4 after, plus ~10 bytes per node)
 MAX_EDGE_SLOTS = 16_000_000
 #: nodes per chunk of the numpy steps of build_problem over all nodes
 _ENERGY_CHUNK = 1 << 17
