@@ -11,8 +11,8 @@ clock and transport, blocking::
 
 or without blocking, for a caller that has its own receive loop (the companion runner: its ticks
 go on while a transfer is in flight). Each operation is also a *step generator*
-(``upload_steps``, ``replace_steps``, ``verify_steps``, ``download_steps``, ``set_current_steps``;
-compose them with ``yield from``); :meth:`MissionClient.start` sends its first message and returns
+(``upload_steps``, ``replace_steps``, ``write_partial_steps``, ``verify_steps``, ``download_steps``,
+``set_current_steps``; compose them with ``yield from``); :meth:`MissionClient.start` sends its first message and returns
 a :class:`MissionTask`, which the caller feeds with every received message
 (:meth:`MissionTask.on_message`) and with the passing time (:meth:`MissionTask.on_tick`, at least
 at :attr:`MissionTask.deadline_s`)::
@@ -223,9 +223,10 @@ class MissionClient:
                       mission_type: int = MAV_MISSION_TYPE_MISSION) -> TransferOutcome:
         """Replace items ``items[0].seq .. items[-1].seq`` in place (MISSION_WRITE_PARTIAL_LIST);
         with ``verify`` (or when the final ACK was lost, as :meth:`upload`) read back and compare."""
-        return self._drive(self._write_partial_steps(items, verify=verify, mission_type=mission_type))
+        return self._drive(self.write_partial_steps(items, verify=verify, mission_type=mission_type))
 
-    def _write_partial_steps(self, items: Sequence[MissionItem], *, verify: bool, mission_type: int) -> Steps:
+    def write_partial_steps(self, items: Sequence[MissionItem], *, verify: bool = False,
+                            mission_type: int = MAV_MISSION_TYPE_MISSION) -> Steps:
         outcome = yield from self._op(self.machine.start_partial_write(self.link.clock(), items,
                                                                        mission_type=mission_type))
         if verify or outcome.ack_lost:
