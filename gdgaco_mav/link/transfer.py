@@ -378,8 +378,8 @@ class MissionTransferClient:
                 self._finish(self._ignored_error, f"and {why} ({self.step.value})")
             else:
                 self._finish(MissionResult.TIMEOUT, f"{why} ({self.step.value})")
-            # tell the vehicle to stop waiting for items (ArduPilot would time out after 8 s and
-            # send OPERATION_CANCELLED into whatever transfer comes next)
+            # tell the vehicle to stop waiting for items (the protocol's way; ArduCopter 4.7
+            # ignores it and keeps the upload open until its own 8 s timeout, docs/link.md)
             return [self._ack(MissionResult.OPERATION_CANCELLED)] if uploading else []
         self._resends += 1
         if item_step:
