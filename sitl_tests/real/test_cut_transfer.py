@@ -94,3 +94,43 @@ def test_real_copter__a_cut_transfer_leaves_a_mix_of_new_and_old_items(fresh_sit
         got, _ = _read_back(client)
         print(f"partial write 2..6 cut (items up to {last} sent): {_which(got, a, b)}")
         assert _which(got, a, b) == "A" + "B" * (last - 1) + "A" * (7 - last)
+
+
+def test_real_copter__a_mode_change_mid_transfer_is_taken_and_the_transfer_completes(fresh_sitl):
+    """What the runner does instead: the safe action's mode change goes out while the transfer
+    runs (its COMMAND_ACK wait feeds the transfer), ArduCopter takes it, and the transfer completes
+    and reads back equal."""
+    from gdgaco_mav.link.vehicle import VehicleControl, mode_table
+
+    sitl = fresh_sitl("copter", INSTANCE)
+    home = sitl.home[:2]
+    a, b = _mission(home, 8, 0.0005), _mission(home, 8, -0.0005)
+    with MavlinkLink.open(sitl.product_url) as link:
+        link.wait_heartbeat(30)
+        link.request_streams()
+        client = MissionClient(link, not_ready_retries=30, not_ready_wait_s=1.0)
+        client.upload(a, verify=True)
+        task = None
+
+        def feed(msg) -> None:
+            if task is not None and not task.done:
+                task.on_message(msg) if msg is not None else task.on_tick()
+
+        vc = VehicleControl(link, on_message=feed)
+        vc.wait_position_and_home(60)  # LOITER needs a position
+
+        def steps():
+            yield from client.upload_steps(b)
+            yield from client.verify_steps(b)
+
+        task = client.start(steps())
+        while not task.done and client.machine.progress.done < 3:
+            feed(link.recv(0.05))
+        at = client.machine.progress.done
+        vc.set_mode("LOITER", is_air=True)  # raises when refused
+        while not task.done:
+            feed(link.recv(min(0.05, max(0.0, task.deadline_s - link.clock()))))
+        task.result()  # uploaded and read back equal
+        vc.wait(1.0)
+        assert link.telemetry.state.custom_mode == mode_table("ardupilot", "copter")["LOITER"]
+        print(f"LOITER accepted with {at} of 8 items through; the transfer went on and verified")
