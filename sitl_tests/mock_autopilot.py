@@ -12,8 +12,9 @@ or start it from a test (free port, clean shutdown)::
     with MockAutopilot.from_scenario(None, listen="tcp:127.0.0.1:0") as ap:
         conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{ap.port}")
 
-Listen forms: ``tcp:HOST:PORT`` (a TCP server; every client gets every message the autopilot
-sends, like a router, and the untargeted messages other clients send, as ArduPilot forwards them),
+Listen forms: ``tcp:HOST:PORT`` (a TCP server; clients get what ArduPilot would send each link:
+broadcasts to all, a transfer's or a command's answers to the asking link only, and the
+untargeted messages other clients send, forwarded as ArduPilot's routing does),
 ``tcpout:HOST:PORT`` (connect to a ground station listening with ``tcpin:``),
 ``udpin:HOST:PORT`` (bind; answers go to every peer heard from), ``udpout:HOST:PORT`` (send to a
 ground station listening there, e.g. MAVSDK's ``udpin://``). Port 0 picks a free port (``.port``).
@@ -165,6 +166,10 @@ class MockAutopilot:
         self.received: dict[str, int] = {}
         self._gone: list[_Peer] = []  # closed TCP clients (their signing counters)
         self._outbox: dict[socket.socket, bytes] = {}  # bytes a TCP client's socket did not take yet
+        #: (sysid, compid) -> the link it was last heard on (ArduPilot's MAVLink routing table)
+        self._routes: dict[tuple[int, int], _Peer] = {}
+        #: frame -> the one link it goes to, per copy queued (absent: every link)
+        self._dest: dict[bytes, list[_Peer]] = {}
 
     def _new_peer(self) -> _Peer:
         return _Peer(self.core.system_id, self.signing_key, self.require_signed)
@@ -353,13 +358,18 @@ class MockAutopilot:
             if not self.wire.keep_incoming():
                 continue
             self.received[kind] = self.received.get(kind, 0) + 1
+            self._routes[(msg.get_srcSystem(), msg.get_srcComponent())] = peer
             if getattr(msg, "target_system", None) is None and kind != "HEARTBEAT":
                 self._forward(peer, bytes(msg.get_msgbuf()))
             if not self.core.is_for_me(msg):
                 continue
             with self._lock:
                 out = self.core.handle(msg, msg.get_srcSystem(), msg.get_srcComponent(), now)
-            self._send(out, now)
+            # a parameter read and MAV_CMD_REQUEST_MESSAGE are answered on the asking link only
+            # (ArduPilot queues the reply for that channel)
+            asked = kind == "PARAM_REQUEST_READ" or (kind in ("COMMAND_LONG", "COMMAND_INT")
+                                                     and msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
+            self._send(out, now, origin=peer, sender=(msg.get_srcSystem(), msg.get_srcComponent()), reply=asked)
 
     def _forward(self, origin: _Peer, frame: bytes) -> None:
         """An untargeted message from one link (a companion's STATUSTEXT, injected ADSB_VEHICLE)
@@ -378,18 +388,50 @@ class MockAutopilot:
                     except OSError:
                         pass
 
-    def _send(self, out: list, now: float) -> None:
+    def _send(self, out: list, now: float, *, origin: _Peer | None = None, sender: tuple[int, int] | None = None,
+              reply: bool = False) -> None:
+        """Frames for the wire, each with where it goes, as ArduPilot routes them (real SITL,
+        tests/data/ardupilot-copter-gcs-view.tlog: a second station sees none of the product's
+        transfer): a message for a system/component goes to the link that system was heard on (the
+        transfer's MISSION_REQUEST/ACK/ITEM, COMMAND_ACK), the answer to a request on the asking link,
+        "Flight plan received" to the uploader's link; the rest (heartbeats, streams, the vehicle's
+        texts, MIS_TOTAL notices) to every link."""
+        if len(self._dest) > 10_000:  # frames the wire dropped are never flushed
+            self._dest.clear()
         for compid, msg in out:
-            frame = msg.pack(self._codecs[compid])
-            self.wire.outgoing(bytes(frame), now)
+            codec = self._codecs[compid]
+            frame = bytes(msg.pack(codec))
+            codec.seq = (codec.seq + 1) % 256  # pack() does not count (MAVLink.send does): a real sequence
+            target = (getattr(msg, "target_system", 0) or 0, getattr(msg, "target_component", 0) or 0)
+            dest = None
+            if target[0]:  # the answer to the sender on its own link, else where the target was heard
+                dest = origin if target == sender else self._routes.get(target)
+            elif reply or (msg.get_type() == "STATUSTEXT" and msg.text in (b"Flight plan received",
+                                                                            "Flight plan received")):
+                dest = origin
+            if dest is not None:
+                self._dest.setdefault(frame, []).append(dest)
+            self.wire.outgoing(frame, now)
+
+    def _route_of(self, frame: bytes) -> _Peer | None:
+        """The link a frame due now goes to (None: every link; a corrupted or duplicated copy too)."""
+        dests = self._dest.get(frame)
+        if not dests:
+            return None
+        dest = dests.pop(0)
+        if not dests:
+            del self._dest[frame]
+        return dest
 
     def _flush(self, now: float) -> None:
         frames = self.wire.due(now)
         if not frames:
             self.wire.flush_held(now)
+        routed = [(f, self._route_of(f)) for f in frames]
         data = b"".join(frames)
-        for conn in list(self._tcp_clients):
-            pending = self._outbox.get(conn, b"") + data
+        for conn, peer in list(self._tcp_clients.items()):
+            mine = data if all(d is None for _, d in routed) else b"".join(f for f, d in routed if d in (None, peer))
+            pending = self._outbox.get(conn, b"") + mine
             if not pending:
                 continue
             try:
@@ -404,8 +446,10 @@ class MockAutopilot:
                 rest = b""
             self._outbox[conn] = rest
         if self._udp is not None:
-            for addr in list(self._udp_peers):
-                for frame in frames:  # one datagram per frame, as autopilots do
+            for addr, peer in list(self._udp_peers.items()):
+                for frame, dest in routed:  # one datagram per frame, as autopilots do
+                    if dest is not None and dest is not peer:
+                        continue
                     try:
                         self._udp.sendto(frame, addr)
                     except OSError:

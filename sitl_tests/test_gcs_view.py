@@ -168,6 +168,7 @@ def test_a_second_station_on_the_fake_sees_the_in_flight_replacement_and_downloa
     assert view.kinds_after_same_count == {"autopilot_text", "companion_text"}
     assert {"mis_total", "total"} <= view.kinds_after_grow  # the count grew: MIS_TOTAL and MISSION_CURRENT
     assert view.download_differences == [] and view.downloaded == view.final == 9
+    assert view.foreign_answers == 0  # the product's transfers were answered on its own link only
     # the same requests as sitl_tests/real/test_gcs_view.py makes of real ArduCopter, the same answers
     answers = request_answers(ap.url)
     assert answers[0] == (0, True) and answers[148] == (0, True) and answers[242] == (0, True)

@@ -30,6 +30,7 @@ from gdgaco_mav.link.verify import readback_differences
 from gdgaco_mav.mission.items import MissionItem, deg_to_e7
 
 GCS_SYSID, GCS_COMPID = 255, 190
+FOREIGN = ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_ITEM_INT", "MISSION_COUNT", "COMMAND_ACK")
 
 
 @dataclass
@@ -37,6 +38,9 @@ class GcsView:
     kinds_after_same_count: set[str] = field(default_factory=set)
     kinds_after_grow: set[str] = field(default_factory=set)
     texts: list[str] = field(default_factory=list)
+    #: the product's transfer and command answers seen here (MISSION_REQUEST/ACK/ITEM_INT, COMMAND_ACK
+    #: for another system): ArduPilot sends them on the asking link only
+    foreign_answers: int = 0
     download_differences: list[str] | None = None
     downloaded: int = 0
     final: int = 0
@@ -123,6 +127,8 @@ def gcs_sees_replacement(product_url: str, gcs_url: str, *, settle_s: float = 2.
             sig = watcher.update(time.monotonic(), m)
             if m.get_type() == "STATUSTEXT":
                 view.texts.append(m.text)
+            if m.get_type() in FOREIGN and getattr(m, "target_system", GCS_SYSID) != GCS_SYSID:
+                view.foreign_answers += 1
             if sig is not None and name == "same_count":
                 view.kinds_after_same_count.add(sig.kind)
             elif sig is not None and name == "grow":

@@ -22,6 +22,7 @@ def test_copter__a_second_station_sees_the_in_flight_replacement_and_downloads_t
     # a grown mission: PARAM_VALUE MIS_TOTAL and MISSION_CURRENT.total change too (no mission_id)
     assert view.kinds_after_grow == {"autopilot_text", "mis_total", "total"}
     assert view.download_differences == [] and view.downloaded == view.final == 9
+    assert view.foreign_answers == 0  # the product's transfers were answered on its own link only
 
     # MAV_CMD_REQUEST_MESSAGE and PARAM_REQUEST_READ as a station (the fake's answers are held to these
     # in sitl_tests/test_gcs_view.py): HEARTBEAT, AUTOPILOT_VERSION and (home set) HOME_POSITION are
