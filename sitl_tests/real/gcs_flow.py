@@ -28,6 +28,7 @@ from gdgaco_mav.link.telemetry import statustext_message
 from gdgaco_mav.link.vehicle import VehicleControl
 from gdgaco_mav.link.verify import readback_differences
 from gdgaco_mav.mission.items import MissionItem, deg_to_e7
+from sitl_tests.gcs import RawGcs
 
 GCS_SYSID, GCS_COMPID = 255, 190
 FOREIGN = ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_ITEM_INT", "MISSION_COUNT", "COMMAND_ACK")
@@ -62,7 +63,8 @@ def gcs_sees_replacement(product_url: str, gcs_url: str, *, settle_s: float = 2.
                          timeout_s: float = 90.0) -> GcsView:
     view = GcsView()
     watcher = MissionChangeWatcher()
-    gcs = mavutil.mavlink_connection(gcs_url, source_system=GCS_SYSID, source_component=GCS_COMPID)
+    station = RawGcs(gcs_url, sysid=GCS_SYSID, compid=GCS_COMPID)
+    gcs = station.conn
     lock = threading.Lock()
     phase = {"name": "before", "done": False}
     final: list[MissionItem] = []
@@ -135,33 +137,13 @@ def gcs_sees_replacement(product_url: str, gcs_url: str, *, settle_s: float = 2.
                 view.kinds_after_grow.add(sig.kind)
         th.join(timeout=5)
         if view.error is None:
-            got = _download(gcs)
+            got = station.download()
+            assert got is not None, "the station's download did not complete"
             view.downloaded, view.final = len(got), len(final)
             view.download_differences = readback_differences(final, got, autopilot="ardupilot")
     finally:
-        gcs.close()
+        station.close()
     return view
-
-
-def _download(gcs, timeout_s: float = 3.0) -> list[MissionItem]:
-    gcs.mav.mission_request_list_send(1, 1, 0)
-    count = gcs.recv_match(type="MISSION_COUNT", blocking=True, timeout=timeout_s)
-    assert count is not None, "no MISSION_COUNT"
-    items = []
-    for seq in range(count.count):
-        gcs.mav.mission_request_int_send(1, 1, seq, 0)
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            m = gcs.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=0.2)
-            if m is not None and m.seq == seq and m.target_system == GCS_SYSID:
-                break
-        else:
-            raise AssertionError(f"no MISSION_ITEM_INT {seq}")
-        items.append(MissionItem(seq=m.seq, frame=m.frame, command=m.command, current=m.current,
-                                 autocontinue=m.autocontinue, param1=m.param1, param2=m.param2, param3=m.param3,
-                                 param4=m.param4, x=int(m.x), y=int(m.y), z=m.z, mission_type=m.mission_type))
-    gcs.mav.mission_ack_send(1, 1, 0, 0)
-    return items
 
 
 def request_answers(url: str, msg_ids=(0, 148, 242, 9999), params=("MIS_TOTAL", "NO_SUCH_PARAM"),
@@ -169,7 +151,8 @@ def request_answers(url: str, msg_ids=(0, 148, 242, 9999), params=("MIS_TOTAL", 
     """What an autopilot answers a station's MAV_CMD_REQUEST_MESSAGE (per id: the COMMAND_ACK result
     and whether the message came within ``wait_s``) and PARAM_REQUEST_READ (per name: the
     (value, type, index) of the PARAM_VALUE, or None)."""
-    gcs = mavutil.mavlink_connection(url, source_system=GCS_SYSID, source_component=GCS_COMPID)
+    station = RawGcs(url, sysid=GCS_SYSID, compid=GCS_COMPID)
+    gcs = station.conn
     out: dict = {}
     try:
         gcs.wait_heartbeat(timeout=30)
@@ -196,5 +179,5 @@ def request_answers(url: str, msg_ids=(0, 148, 242, 9999), params=("MIS_TOTAL", 
                     got = (m.param_value, m.param_type, m.param_index)
             out[name] = got
     finally:
-        gcs.close()
+        station.close()
     return out
