@@ -31,8 +31,9 @@ Every tick (any state but DONE):
    else the one with the largest margin; re-chosen each tick while it lasts. **Resume** (AUTO on
    the mission on the vehicle) once no track is HIGH any more (after ``hold_s``), or when a
    checked re-route has been uploaded — never while an upload is outstanding or a failed one
-   awaits its retry (the mission on the vehicle may be half-written then: ArduPilot writes each
-   item as it arrives). The driver keeps ticking during a transfer (the runner drives it from its
+   awaits its retry or was dropped (the mission on the vehicle may be half-written then:
+   ArduPilot writes each item as it arrives; a dropped retry is followed by re-plans, with or
+   without a threat, until an upload is through). The driver keeps ticking during a transfer (the runner drives it from its
    receive loop), so a safe action is taken while one is in flight;
 5. a failed upload is retried after ``upload_retry_s`` — after re-checking the route against the
    traffic of that moment (a route that no longer passes is dropped and a re-plan requested).
@@ -215,6 +216,9 @@ class Daemon:
         self._upload_outstanding = False
         self._reached_at_upload: int | None = None
         self._resume_after_upload = False
+        #: a failed upload was dropped (not retried): the vehicle may hold what it wrote of it
+        #: (ArduPilot keeps every item written), so no resume and a re-plan until an upload is through
+        self._mission_mixed = False
         self._pos: np.ndarray | None = None
 
     @property
@@ -424,6 +428,7 @@ class Daemon:
                 log.warning("t=%.1f s: failed upload not retried: %s; re-planning", now_s, why)
                 self._event(now_s, "retry_dropped", why)
                 self.pending = None
+                self._mission_mixed = True
                 self.state = DaemonState.ACTION if self.action else DaemonState.MONITORING
                 self._last_request_s = -math.inf
         # 3. re-plan on a HIGH threat (the worker plans; this tick goes on)
@@ -440,6 +445,10 @@ class Daemon:
             self._submit(now_s, "replan", pos, sensed, (rest_p, rest_t), ids)
             if self.state in (DaemonState.MONITORING, DaemonState.REPLANNING):
                 self.state = DaemonState.REPLANNING
+        elif self._mission_mixed and not busy and now_s - self._last_request_s >= self.p.min_interval_s:
+            log.warning("t=%.1f s: re-planning: the vehicle may hold a half-written mission (failed upload "
+                        "not retried)", now_s)
+            self._submit(now_s, "replan", pos, sensed, (rest_p, rest_t))
         # 4. the safe action, or resuming
         out += self._safe_action(now_s, pos, vs, sensed, held, high)
         if self.state == DaemonState.REPLANNING and self._request is None and not high:
@@ -578,7 +587,7 @@ class Daemon:
         if self._resume_after_upload and not self._upload_outstanding and self.pending is None and not high:
             return self._resume(now_s, "a checked re-route is on the vehicle")
         if (not any(a.level == ThreatLevel.HIGH for a in held) and not self._upload_outstanding
-                and self.pending is None):  # (a failed upload awaiting its retry: the mission is not known)
+                and self.pending is None and not self._mission_mixed):  # (else the mission is not known)
             return self._resume(now_s, "threat passed: the remaining mission is clear")
         kind, q, margin = self._choose_action(now_s, pos, vs, sensed)
         if kind != self.action.kind and not math.isinf(self._stationary_margin(
@@ -629,6 +638,7 @@ class Daemon:
         if self._pending_reason == "replan" or (self._pending_reason == "retry" and self.active is not None):
             self.counters.replans_uploaded += 1
         self.active, self.pending = self.pending, None
+        self._mission_mixed = False
         self._reached_at_upload = vs.reached_seq
         self.state = DaemonState.ACTION if self.action is not None else DaemonState.MONITORING
         log.info("t=%.1f s: mission on the vehicle: %d items, current item %d", now_s, len(self.active.mission.items),
