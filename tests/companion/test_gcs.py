@@ -82,3 +82,42 @@ def test_notifier__a_send_failure_keeps_the_text_out_of_the_sent_list():
     n = GcsNotifier(broken, clock=Clock(), min_interval_s=0.0)
     n({"event": "hold", "reason": "x"})
     assert n.sent == []
+
+
+def _mission_current_frame(seq_no: int, total: int, mission_id: int) -> bytes:
+    """A MAVLink 2 MISSION_CURRENT frame with the plan-id extensions (as PX4 sends it; pymavlink
+    2.4.50's dialect has no such fields), trailing zeros truncated as on the wire."""
+    import struct
+
+    from pymavlink.generator import mavcrc
+
+    payload = struct.pack("<HHBBIII", 3, total, 3, 1, mission_id, 0, 0).rstrip(b"\x00")
+    header = bytes([0xFD, len(payload), 0, 0, seq_no, 1, 1, 42, 0, 0])
+    crc = mavcrc.x25crc(header[1:] + payload)
+    crc.accumulate(bytes([28]))  # MISSION_CURRENT's CRC extra
+    return header + payload + struct.pack("<H", crc.crc)
+
+
+def test_mission_change_watcher__plan_id_read_from_the_raw_payload_and_count_changes():
+    from gdgaco_mav.companion.gcs import MissionChangeWatcher, mission_current_ids
+    from gdgaco_mav.link.mavlink import mavlink
+
+    parser = mavlink.MAVLink(None)
+    frames = (_mission_current_frame(0, 7, 0x12345678) + _mission_current_frame(1, 7, 0x12345678)
+              + _mission_current_frame(2, 7, 0x9ABCDEF0) + _mission_current_frame(3, 8, 0))
+    msgs = parser.parse_buffer(frames)
+    assert [mission_current_ids(m)[0] for m in msgs] == [0x12345678, 0x12345678, 0x9ABCDEF0, 0]
+    w = MissionChangeWatcher()
+    for m in msgs:
+        w.update(0.0, m)
+    assert [(s.kind, s.detail) for s in w.signals] == [("mission_id", "0x12345678 -> 0x9abcdef0"), ("total", "7 -> 8")]
+    assert w.changed
+    w.mark_read()
+    assert not w.changed
+    # the vehicle's texts and the daemon's own; other systems and other texts are not signals
+    vehicle, companion, other = (mavlink.MAVLink(None, srcSystem=s, srcComponent=c) for s, c in ((1, 1), (1, 191), (7, 1)))
+    texts = [(vehicle, b"Auto mission changed, restarted command"), (companion, b"CC: Mission replaced (9 it): reload"),
+             (vehicle, b"Mission: 3 WP"), (other, b"Auto mission changed, restarted command")]
+    kinds = [w.update(0.0, parser.parse_buffer(bytes(mavlink.MAVLink_statustext_message(5, t).pack(src)))[0])
+             for src, t in texts]
+    assert [k.kind if k else None for k in kinds] == ["autopilot_text", "companion_text", None, None]
