@@ -85,9 +85,7 @@ class Runner:
     def attach(self, link, client) -> None:
         """Carry on over a new link (after a reconnect): the daemon, its mission and the tracks stay;
         a transfer in flight on the old link has failed (reported to the daemon as such)."""
-        if self.transfer is not None:
-            self.transfer.task.abandon("the link was lost during the transfer")
-            self._transfer_done()
+        self.abandon_transfer("the link was lost during the transfer")
         self.link = link
         self.client = client
         self.vehicle = VehicleControl(link, on_message=self._feed)
@@ -256,6 +254,13 @@ class Runner:
         elif ok:
             self._trigger_wall = None
 
+    def abandon_transfer(self, why: str) -> None:
+        """The link under the transfer in flight is gone: it ends as failed (``connection_error``),
+        reported to the daemon, nothing sent."""
+        if self.transfer is not None:
+            self.transfer.task.abandon(why)
+            self._transfer_done()
+
     def finish_transfer(self, timeout_s: float = 60.0) -> None:
         """Drive the transfer in flight to its end (blocking; before a stop or an operator command).
         The transfer's own deadline ends it first; ``timeout_s`` (wall) cancels it otherwise."""
@@ -268,9 +273,7 @@ class Runner:
                     return
                 self._feed(self.link.recv(max(0.0, min(0.05, self.transfer.task.deadline_s - self.link.clock()))))
         except LinkError as exc:  # the link went away under it
-            if self.transfer is not None:
-                self.transfer.task.abandon(str(exc))
-                self._transfer_done()
+            self.abandon_transfer(str(exc))
             raise
 
     def run(self, *, max_time_s: float | None = None, until_mission: bool = False) -> RunSummary:

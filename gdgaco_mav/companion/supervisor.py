@@ -440,6 +440,8 @@ class CompanionService:
 
     def _reconnect(self, why: str) -> bool:
         self.events("reconnect", state="lost", error=why)
+        if self.runner is not None:  # a transfer in flight cannot go on: failed (the daemon retries it)
+            self.runner.abandon_transfer(f"link lost: {why}")
         try:
             self.link.close()
         except Exception:  # pragma: no cover
