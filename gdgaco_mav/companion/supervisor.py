@@ -213,19 +213,26 @@ class CompanionService:
         real = MissionClient(link, params=self.cfg.link)
         return DryRunClient(real) if self.o.dry_run else real
 
+    def _time_left_s(self) -> float | None:
+        """What ``--max-time`` leaves of the run (None: no limit)."""
+        return None if self.o.max_time_s is None else self.o.max_time_s - (self.wall() - self.t0)
+
     def connect(self, *, first: bool) -> Any:
         """Open the link and wait for a heartbeat, with back-off; None when stopped or given up."""
         backoff = Backoff(self.o.reconnect_initial_s, self.o.reconnect_max_s)
         t_lost = self.wall()
         while not self.stop.is_set:
+            left = self._time_left_s()  # --max-time bounds the wait for an autopilot too
+            if left is not None and left <= 0:
+                return None
             try:
                 link = self._open_link()
                 try:
                     # ask for the heartbeat instead of waiting up to 1 s for the 1 Hz one (as MAVSDK
                     # and QGC do at connect); lost when a udpin link has no peer yet: then it is waited for
                     link.send(request_message_command(link.target_system, link.target_component, 0))
-                    link.wait_heartbeat(timeout_s=self.o.heartbeat_timeout_s if first else min(
-                        self.o.heartbeat_timeout_s, 3.0))
+                    link.wait_heartbeat(timeout_s=min(self.o.heartbeat_timeout_s if first else min(
+                        self.o.heartbeat_timeout_s, 3.0), left if left is not None else float("inf")))
                 except BaseException:
                     link.close()
                     raise
@@ -247,7 +254,8 @@ class CompanionService:
                     raise LinkError(f"{self.o.connect}: no link for {give_up:g} s: {exc}") from None
                 delay = backoff.next_delay()
                 self.events("reconnect", state="waiting", attempt=backoff.attempt, delay_s=delay, error=str(exc))
-                self.stop.wait(delay)
+                left = self._time_left_s()
+                self.stop.wait(delay if left is None else max(0.0, min(delay, left)))
         return None
 
     def _ask_own_icao(self, link) -> None:
@@ -377,7 +385,9 @@ class CompanionService:
                     connect=o.connect, goal_from_mission=o.goal_from_mission)
         link = self.connect(first=True)
         if link is None:
-            return self._done("stopped before connecting")
+            left = self._time_left_s()
+            return self._done("max_time (no autopilot)" if left is not None and left <= 0 and not self.stop.is_set
+                              else "stopped before connecting")
         self._attach(link)
         self.runner = Runner(None, link, self._client(link), None, clock=self.clock, wall_clock=self.wall,
                              tick_s=o.tick_s, events=self.events, dry_run=o.dry_run)
@@ -403,7 +413,9 @@ class CompanionService:
                 raise  # the runner reports transfer failures to the daemon; one escaping here is a bug
             except LinkError as exc:
                 if not self._reconnect(str(exc)):
-                    return self._done(f"signal {self.stop.reason}" if self.stop.is_set else "link lost")
+                    left = self._time_left_s()
+                    return self._done(f"signal {self.stop.reason}" if self.stop.is_set else
+                                      "max_time" if left is not None and left <= 0 else "link lost")
 
     def _step(self) -> None:
         r = self.runner
