@@ -174,3 +174,37 @@ def test_a_second_station_on_the_fake_sees_the_in_flight_replacement_and_downloa
     assert answers[0] == (0, True) and answers[148] == (0, True) and answers[242] == (0, True)
     assert answers[9999] == (4, False)
     assert answers["MIS_TOTAL"] == (9.0, 4, 65535) and answers["NO_SUCH_PARAM"] is None
+
+
+@pytest.mark.slow
+def test_the_daemon_notices_an_operators_upload_and_forgets_what_it_knew_of_the_vehicle(tmp_path):
+    """The other way round: a ground station uploads its own mission while the daemon runs. The
+    daemon's own upload gives no ``mission_changed``; the station's (another count: MIS_TOTAL and
+    MISSION_CURRENT.total change) does."""
+    import subprocess
+    import sys
+    import time
+
+    from sitl_tests.gcs import RawGcs, route
+    from sitl_tests.test_companion_service import DEM, REPO_ROOT, _events, _fake, _wait_event
+
+    ap = _fake()
+    ev = tmp_path / "events.jsonl"
+    cmd = [sys.executable, "-m", "gdgaco_mav.cli", "companion", "--connect", ap.url, "--dem", str(DEM),
+           "--goal", "50.13,8.515", "--vehicle", "copter", "--margin", "800", "--resolution", "90", "--quiet",
+           "--max-time", "20", "--events", str(ev), "--state-dir", str(tmp_path / "state")]
+    p = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_event(ev, lambda e: e["event"] == "upload" and e.get("result") == "ok", timeout_s=40)
+        time.sleep(3.0)  # past the daemon's own change window
+        assert not [e for e in _events(ev) if e["event"] == "mission_changed"]  # its own upload is not foreign
+        with RawGcs(ap.url) as gcs:
+            gcs.wait_heartbeat()
+            home = ap.call(lambda core: core.mission.items[0])
+            assert gcs.upload(route(3, lat0=home.x / 1e7, lon0=home.y / 1e7))[0] == 0
+        changed = _wait_event(ev, lambda e: e["event"] == "mission_changed", timeout_s=10)
+        assert changed["signal"] in ("mis_total", "total")
+    finally:
+        p.terminate()
+        p.wait(10)
+        ap.stop()

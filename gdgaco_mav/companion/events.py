@@ -45,6 +45,7 @@ EVENTS: dict[str, str] = {
     "progress": "the flight's progress (seq, total, distance_to_goal_m, flown_m, battery_pct)",
     "energy_model": "a calibrated energy model (model, params, samples, rms_w, applied)",
     "reconnect": "the link dropped or came back (state, attempt, delay_s, error)",
+    "mission_changed": "someone else changed the vehicle's mission (signal, detail); the next upload is whole",
     "done": "the daemon stopped (reason, state, uploads, replans, elapsed_s)",
     "error": "something failed (what, error)",
 }

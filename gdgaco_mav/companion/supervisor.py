@@ -41,7 +41,7 @@ from gdgaco_mav import __version__
 from gdgaco_mav.companion.daemon import DaemonState
 from gdgaco_mav.companion.energy_feed import EnergyCalibrator, apply_energy_params
 from gdgaco_mav.companion.events import EventSink
-from gdgaco_mav.companion.gcs import GcsNotifier
+from gdgaco_mav.companion.gcs import GcsNotifier, MissionChangeWatcher
 from gdgaco_mav.companion.intent import Intent, ViaPlanner, intent_from_items
 from gdgaco_mav.companion.service import Backoff, StateDir, StopFlag
 from gdgaco_mav.errors import LinkError, MissionTransferError
@@ -50,6 +50,9 @@ from gdgaco_mav.link.telemetry import request_message_command
 log = logging.getLogger(__name__)
 
 AUTOPILOT_NAMES = {3: "ardupilot", 12: "px4"}
+#: how long after its own transfer a mission-change sign is the daemon's (MISSION_CURRENT is streamed
+#: at 1 Hz: its new total can come a second after the ACK)
+OWN_CHANGE_GRACE_S = 2.5
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -186,6 +189,10 @@ class CompanionService:
         self._last_xy: tuple[float, float] | None = None
         self._energy_reported = 0
         self._started_mission = False
+        #: signs that the vehicle's mission changed (companion.gcs): outside the daemon's own
+        #: transfers (and the MISSION_CURRENT period after them) someone else changed it
+        self._mission_watch = MissionChangeWatcher(system_id=cfg.link.target_system)
+        self._own_change_until = -math.inf
         self.stop_reason = ""
         if hasattr(events, "add_listener"):
             events.add_listener(self._on_event)
@@ -268,6 +275,25 @@ class CompanionService:
 
         link.send(mavlink.MAVLink_param_request_read_message(link.target_system, link.target_component,
                                                              ICAO_PARAM.encode("ascii"), -1))
+
+    def _watch_mission(self, msg) -> None:
+        """The operator (QGC, Mission Planner) changed the mission while the daemon runs: ArduPilot's
+        only notices are MIS_TOTAL / MISSION_CURRENT.total (count changes) and, in AUTO, "Auto
+        mission changed" (docs/service.md). The daemon then no longer knows what is on the vehicle:
+        its next upload is a whole one (a partial write against the old items would mix missions)."""
+        r = self.runner
+        now = self.wall()
+        if r is not None and r.transfer is not None:
+            self._own_change_until = now + OWN_CHANGE_GRACE_S
+        sig = self._mission_watch.update(now, msg)
+        if sig is None or now < self._own_change_until or sig.kind == "companion_text":
+            return
+        log.warning("the mission on the vehicle was changed by someone else (%s: %s)", sig.kind, sig.detail)
+        self.events("mission_changed", signal=sig.kind, detail=sig.detail)
+        client = getattr(r, "client", None)
+        client = getattr(client, "real", client)  # a DryRunClient wraps the real one
+        if client is not None and hasattr(client, "on_vehicle"):
+            client.on_vehicle = None
 
     def _on_message(self, msg) -> None:
         if msg.get_type() != "PARAM_VALUE":
@@ -392,6 +418,7 @@ class CompanionService:
         self.runner = Runner(None, link, self._client(link), None, clock=self.clock, wall_clock=self.wall,
                              tick_s=o.tick_s, events=self.events, dry_run=o.dry_run)
         self.runner.on_message.append(self._on_message)
+        self.runner.on_message.append(self._watch_mission)
         self.runner.wait_position(timeout_s=max(o.heartbeat_timeout_s, 30.0))
         s = link.telemetry.state
         self.events("position", lat_deg=s.lat_deg, lon_deg=s.lon_deg, alt_amsl_m=s.alt_amsl_m, rel_alt_m=s.rel_alt_m,
