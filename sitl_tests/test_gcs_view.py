@@ -1,6 +1,6 @@
 """What a second ground station sees when the product replaces the mission in flight.
 
-Real ArduCopter 4.7 SITL, recorded (``/tmp``-run probe, instance 2, copied to ``tests/data``):
+Real ArduCopter 4.7 SITL, recorded by ``sitl_tests/real/record_gcs_view.py`` (instance 2):
 ``ardupilot-copter-gcs-view.tlog`` is what a GCS on SERIAL2 received (filtered to the mission,
 parameter, text and command messages), ``ardupilot-copter-gcs-view-product.tlog`` the product's
 link on SERIAL1 (``sitl_tests/real/proxy.py``) at the same time. The product changed, in AUTO:
