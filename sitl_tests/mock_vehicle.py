@@ -128,6 +128,10 @@ class Vehicle:
                 self.mode = "POSCTL"
         self.current_seq = 1 if self.mission.has_home_item else 0
         self._refresh_mission_state()
+        # the power models are numba kernels (energy/models.py): load them now, before the clock
+        # runs; loaded at the first armed step they stalled the loop ~0.25-3 s, which the fake's
+        # wall-clock time (x speed-up) counted as minutes on the ground at idle power
+        self._power_of_profile(0.0, 0.0, 0.0)
 
     # --- what the telemetry reports ------------------------------------------------------
     @property
@@ -329,9 +333,14 @@ class Vehicle:
         if not self.armed:
             return 0.0
         p = self.profile
+        if p.is_air and self.landed:
+            return p.multirotor_energy.onboard_power_w + 0.1 * p.multirotor_energy.hover_power_w
+        return self._power_of_profile(speed, vz, accel)
+
+    def _power_of_profile(self, speed: float, vz: float, accel: float) -> float:
+        """Electrical power (W) of the profile's model at ``speed`` (m/s), ``vz`` (m/s), ``accel`` (m/s²)."""
+        p = self.profile
         if p.is_air:
-            if self.landed:
-                return p.multirotor_energy.onboard_power_w + 0.1 * p.multirotor_energy.hover_power_w
             return float(multirotor_power_w(speed, vz, mass_kg=p.vehicle.mass_kg, params=p.multirotor_energy))
         grade = math.atan2(vz, speed) if speed > 1e-6 else 0.0
         accel = max(min(accel, 2.0), -2.0)
