@@ -33,6 +33,7 @@ The clock is the link's (wall) clock; nothing here sleeps except in the link's `
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -55,6 +56,10 @@ MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
 MAV_RESULT_FAILED = 4
 MAV_RESULT_IN_PROGRESS = 5
+
+#: a mode change without COMMAND_ACK is sent again after this (s): a safe action's BRAKE/HOLD on a
+#: lossy radio is not lost with its first frame (the whole wait stays ``timeout_s``)
+MODE_RESEND_S = 1.0
 
 RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
                 5: "IN_PROGRESS", 6: "CANCELLED"}
@@ -194,19 +199,39 @@ class VehicleControl:
         return ("; vehicle said: " + " | ".join(t[-3:])) if t else ""
 
     # --- commands ----------------------------------------------------------------------
-    def command(self, cmd: int, *params: float, timeout_s: float = 3.0) -> int:
-        """COMMAND_LONG and its COMMAND_ACK result (LinkError when none within ``timeout_s``)."""
+    def command(self, cmd: int, *params: float, timeout_s: float = 3.0, resend_s: float | None = None) -> int:
+        """COMMAND_LONG and its COMMAND_ACK result (LinkError when none within ``timeout_s``).
+
+        ``resend_s`` (for commands that may run twice: a mode change): when no COMMAND_ACK came
+        within it, the command is sent again with ``confirmation`` incremented (the MAVLink command
+        protocol's retransmission; MAVSDK resends likewise), until an ACK or ``timeout_s``. An
+        IN_PROGRESS ack stops the resending. None: sent once (MISSION_START twice would restart
+        the mission)."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         link = self.link
-        link.send(mavlink.MAVLink_command_long_message(link.target_system, link.target_component, cmd, 0, *p))
+        confirmation = 0
+
+        def send() -> float:
+            link.send(mavlink.MAVLink_command_long_message(link.target_system, link.target_component, cmd,
+                                                           confirmation, *p))
+            return link.clock() + resend_s if resend_s is not None and resend_s > 0 else math.inf
+
+        next_send = send()
         end = link.clock() + timeout_s
         while link.clock() < end:
-            msg = self._recv(min(0.1, max(0.0, end - link.clock())))
+            if link.clock() >= next_send and confirmation < 255:
+                confirmation += 1
+                log.info("no COMMAND_ACK for command %d within %g s: sent again (confirmation %d)", cmd,
+                         resend_s, confirmation)
+                next_send = send()
+            msg = self._recv(min(0.1, max(0.0, min(end, next_send) - link.clock())))
             if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == cmd:
                 if msg.result == MAV_RESULT_IN_PROGRESS:
+                    next_send = math.inf
                     continue
                 return int(msg.result)
-        raise LinkError(f"no COMMAND_ACK for command {cmd} within {timeout_s:g} s")
+        raise LinkError(f"no COMMAND_ACK for command {cmd} within {timeout_s:g} s"
+                        + (f" ({confirmation + 1} sends)" if confirmation else ""))
 
     def _require(self, what: str, result: int, since: int) -> None:
         if result != MAV_RESULT_ACCEPTED:
@@ -217,7 +242,7 @@ class VehicleControl:
         """Change the flight mode (LinkError naming the mode and what the vehicle said if refused)."""
         since = len(self.texts)
         cmd, params = mode_command(self.autopilot, self.kind(is_air=is_air), name)
-        self._require(f"mode {name}", self.command(cmd, *params, timeout_s=timeout_s), since)
+        self._require(f"mode {name}", self.command(cmd, *params, timeout_s=timeout_s, resend_s=MODE_RESEND_S), since)
         log.info("mode %s accepted", name)
 
     def arm(self, *, timeout_s: float = 0.0, retry_s: float = 2.0) -> None:

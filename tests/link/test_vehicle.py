@@ -174,3 +174,38 @@ def test_start_mission__copter_without_takeoff_item_refused_before_sending_anyth
     with pytest.raises(LinkError, match="Missing Takeoff Cmd"):
         VehicleControl(link).start_mission(_Client(link), ROVER)
     assert link.sent == []
+
+
+class _LossyVehicle(ScriptedVehicle):
+    """Loses the first ``lose`` COMMAND_LONG frames (no answer), answers the rest."""
+
+    def __init__(self, mav_type: int, *, lose: int) -> None:
+        super().__init__(mav_type)
+        self.lose = lose
+        self.confirmations: list[int] = []
+
+    def send(self, m) -> None:
+        self.confirmations.append(int(m.confirmation))
+        if self.lose > 0:
+            self.lose -= 1
+            return
+        super().send(m)
+
+
+def test_set_mode__a_lost_command_is_sent_again_with_confirmation_incremented():
+    link = _LossyVehicle(mavlink.MAV_TYPE_QUADROTOR, lose=2)
+    VehicleControl(link).set_mode("BRAKE")
+    assert link.confirmations == [0, 1, 2]
+    assert link.custom_mode == 17
+    assert 1.9 <= link.clock.t <= 2.6  # resent every second, answered at the third send
+
+
+def test_command__not_resent_unless_asked_and_no_ack_names_the_sends():
+    link = _LossyVehicle(mavlink.MAV_TYPE_QUADROTOR, lose=10)
+    with pytest.raises(LinkError, match=r"no COMMAND_ACK for command 300 within 3 s$"):
+        VehicleControl(link).command(MAV_CMD_MISSION_START, timeout_s=3.0)  # twice would restart the mission
+    assert link.confirmations == [0]
+    link = _LossyVehicle(mavlink.MAV_TYPE_QUADROTOR, lose=10)
+    with pytest.raises(LinkError, match=r"within 3 s \(3 sends\)"):
+        VehicleControl(link).set_mode("LOITER", timeout_s=3.0)
+    assert link.confirmations == [0, 1, 2]
