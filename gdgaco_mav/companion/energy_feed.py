@@ -16,7 +16,8 @@ estimator (:mod:`gdgaco_mav.energy.rls`):
 
 Samples are used only in flight (armed, moving or hovering off the ground for a copter, moving
 for a rover) with a fresh power reading. :meth:`calibrated_profile` is the profile with the
-estimates once ``min_samples`` are in (and the estimates are plausible), else None; the planner
+estimates once ``min_samples`` are in (and the estimates are plausible and determined: each
+parameter's least-squares standard deviation at most 10 % of it), else None; the planner
 uses it for its next problem (a later plan or re-plan); the state directory keeps it.
 """
 
@@ -35,6 +36,10 @@ from gdgaco_mav.energy.models import G_M_S2
 from gdgaco_mav.energy.rls import GroundEnergyRLS, RecursiveLeastSquares
 
 log = logging.getLogger(__name__)
+
+#: a calibrated model is applied only when each estimated parameter's standard deviation is at
+#: most this fraction of its value
+MAX_RELATIVE_STD = 0.10
 
 
 class EnergyCalibrator:
@@ -127,9 +132,29 @@ class EnergyCalibrator:
     def model(self) -> str:
         return "multirotor" if self.profile.is_air else "eq8"
 
+    def relative_std(self) -> np.ndarray | None:
+        """Standard deviation of each estimated parameter (θ = (p0, k) copter, (b, C) rover) over
+        its magnitude: ``sqrt(diag(P)) · rms / |θ|``, the least-squares uncertainty with the fit's
+        own residual as the noise (None before any residual)."""
+        rms = self.rms_w
+        if rms is None:
+            return None
+        rls = self.rls if self.profile.is_air else self.rls._rls
+        theta = np.abs(np.asarray(rls.theta, dtype=float))
+        std = np.sqrt(np.maximum(np.diag(rls.covariance), 0.0)) * rms
+        return std / np.maximum(theta, 1e-12)
+
     def calibrated_profile(self) -> VehicleProfile | None:
-        """The profile with the estimates (None before ``min_samples`` or when implausible)."""
+        """The profile with the estimates (None before ``min_samples``, when implausible, or when
+        the samples do not determine a parameter to within :data:`MAX_RELATIVE_STD`: a copter
+        flown at one speed fixes ``p0 + k v³`` at that speed only, not ``p0`` and ``k`` apart)."""
         if self.samples < self.min_samples:
+            return None
+        rel = self.relative_std()
+        if rel is not None and not np.all(rel <= MAX_RELATIVE_STD):
+            log.info("energy model from %d samples not applied: parameter uncertainty %s of the values "
+                     "(limit %.0f %%; rms %.1f W)", self.samples, ", ".join(f"{100 * r:.0f} %" for r in rel),
+                     100 * MAX_RELATIVE_STD, self.rms_w)
             return None
         est = self.estimate()
         try:

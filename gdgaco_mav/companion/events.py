@@ -171,7 +171,8 @@ def format_event(rec: dict) -> str:
         what = (f"item {r.get('seq')}/{r.get('total')}, {_num(r.get('distance_to_goal_m'), '.0f')} m to go, "
                 f"battery {_num(r.get('battery_pct'), '.0f')} %")
     elif e == "energy_model":
-        what = f"{r.get('model')} {r.get('params')} from {r.get('samples')} samples (rms {_num(r.get('rms_w'), '.1f')} W)"
+        what = (f"{r.get('model')} {r.get('params')} from {r.get('samples')} samples (rms {_num(r.get('rms_w'), '.1f')} W)"
+                + ("" if r.get("applied") else ", not applied (implausible or not determined by the samples)"))
     elif e == "done":
         what = f"{r.get('reason')}: {r.get('state')}, {r.get('uploads')} uploads, {r.get('replans')} re-plans"
     else:

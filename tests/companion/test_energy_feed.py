@@ -76,3 +76,29 @@ def test_apply_energy_params__saved_estimates_into_the_profile():
     prof = load_vehicle("copter")
     got = apply_energy_params(prof, {"hover_power_w": 201.0, "drag_area_m2": 0.05, "unknown": 3})
     assert got.multirotor_energy.hover_power_w == 201.0 and got.multirotor_energy.drag_area_m2 == 0.05
+
+
+def test_calibrated_profile__not_applied_when_one_cruise_speed_cannot_separate_hover_and_drag():
+    """At one speed the samples fix ``p0 + k v³`` only: a fit with lagged readings (power of one
+    moment, velocity of another, as two telemetry messages are) put hover at 124 W instead of 180 W
+    in the demo. Such an estimate is not applied; the same flight with speeds that vary is."""
+    prof = load_vehicle("copter")
+    e = prof.multirotor_energy
+    rng = np.random.default_rng(7)
+
+    def fly(speeds) -> EnergyCalibrator:
+        cal = EnergyCalibrator(prof, forgetting=1.0, min_samples=30)
+        for k, v in enumerate(speeds):
+            vz = 0.5 * math.sin(k / 3.0)
+            lag_vz = 0.5 * math.sin((k - 1.5) / 3.0)  # the velocity message 1.5 s older than the power
+            p = float(multirotor_power_w(v, vz, mass_kg=prof.vehicle.mass_kg, params=e))
+            assert cal.sample(_state(float(k), p, v, 0.0, -lag_vz))
+        return cal
+
+    one_speed = fly(8.0 + rng.normal(0.0, 0.15, 60))
+    assert one_speed.calibrated_profile() is None
+    assert np.max(one_speed.relative_std()) > 0.10
+    varied = fly(np.clip(8.0 + 5.0 * np.sin(np.arange(60) / 4.0), 1.0, None))
+    cp = varied.calibrated_profile()
+    assert cp is not None
+    assert abs(cp.multirotor_energy.hover_power_w / e.hover_power_w - 1) < 0.1
